@@ -1,0 +1,15 @@
+"""Test-session environment: isolate ROS traffic and render headless.
+
+Every test that talks ROS (in this process or in subprocesses it starts) inherits these
+variables, so parallel runs on one machine never see each other.
+"""
+
+import os
+import random
+
+# Localhost-only discovery and a domain of our own (1..100; 0 is everyone's default).
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+if "ROS_DOMAIN_ID" not in os.environ:
+    os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 100))
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
