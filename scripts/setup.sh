@@ -56,10 +56,15 @@ else
   EXTRAS="ros,dev"
 fi
 
-"$VENV/bin/python" -m pip install -q --upgrade pip 2>&1 | grep -v "^WARNING: Location" || true
+LOG="$VENV/setup-pip.log"
+pip_install() {  # quiet on success, the log's tail on failure
+  "$VENV/bin/python" -m pip install -q "$@" > "$LOG" 2>&1 \
+    || { tail -n 30 "$LOG" >&2; echo "[setup] pip install $* FAILED (log: $LOG)" >&2; exit 1; }
+}
+pip_install --upgrade pip
 # torch==2.13.0 first, on its own: it is the CPU build on local disk.
-"$VENV/bin/python" -m pip install -q "torch==2.13.0" 2>&1 | grep -v "^WARNING: Location" || true
-"$VENV/bin/python" -m pip install -q -e ".[$EXTRAS]" 2>&1 | grep -v "^WARNING: Location" || true
+pip_install "torch==2.13.0"
+pip_install -e ".[$EXTRAS]"
 "$VENV/bin/python" -c "import torch, mujoco, pinocchio, ruckig, transformers" \
   || { echo "[setup] Python packages failed to install" >&2; exit 1; }
 
