@@ -1,0 +1,115 @@
+"""Typed configuration of the sim bridge (`config/sim.yaml`, ROS 2 params format).
+
+Every field says what it means and its unit. Flat scalar fields only, so each one maps onto a
+typed ROS parameter one to one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+NODE_NAME = "sim_bridge"
+REPO_ROOT = Path(__file__).resolve().parent.parent
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    # --- files (relative paths resolve against the repository root) ---
+    scene_file: str = "sim_bridge/assets/pick_place.xml"  # MJCF scene that includes robot.xml
+    robot_yaml: str = "config/robots/xr1_bimanual/robot.yaml"  # joint order, limits, layout
+
+    # --- time ---
+    physics_timestep: float = 0.002  # s, MuJoCo integrator step
+    speed: float = 1.0  # sim seconds per wall second; 0 = as fast as possible
+    control_rate_hz: float = 100.0  # command application and /clock publication rate
+    joint_state_rate_hz: float = 100.0  # /joint_states rate (sim time)
+    seed: int = 0  # base seed; episode k uses the stream (seed, k)
+
+    # --- cameras ---
+    cameras_enabled: bool = True
+    camera_rate_hz: float = 15.0  # per camera, sim time
+    camera_width: int = 224
+    camera_height: int = 224
+
+    # --- commands and watchdog ---
+    watchdog_timeout_ms: float = 500.0  # sim ms without a command -> hold / zero base velocity
+    position_tolerance: float = 1e-6  # rad or m a commanded position may exceed a limit by
+
+    # --- task: pick the named cube and place it in the bin ---
+    task: str = "pick_place"
+    publish_instruction: bool = True  # also publish the instruction on /instruction at reset
+    episode_timeout_s: float = 60.0  # sim s; reported in /sim/task, 0 = no limit
+    cube_x_min: float = 0.38  # m, world frame (robot base starts at the origin facing +x)
+    cube_x_max: float = 0.5
+    cube_y_min: float = -0.3
+    cube_y_max: float = 0.3
+    cube_yaw_range: float = 0.6  # rad, cube yaw drawn from [-range, range]
+    cube_min_separation: float = 0.1  # m between the two cube centres
+    bin_x: float = 0.6  # m, nominal bin centre
+    bin_y: float = 0.0
+    bin_jitter: float = 0.03  # m, bin centre drawn within +/- this of the nominal one
+    bin_keep_out: float = 0.13  # m, cube centres stay this far from the bin centre in x or y
+    rest_speed: float = 0.05  # m/s, the cube must move slower than this to count as placed
+    lift_height: float = 0.05  # m above its start height for the `lifted` milestone
+    reach_distance: float = 0.04  # m EE to cube centre for the `reached` milestone
+
+    # --- topics (every one can be remapped here) ---
+    joint_states_topic: str = "/joint_states"
+    trajectory_topic: str = "/joint_trajectory_controller/joint_trajectory"
+    cmd_vel_topic: str = "/cmd_vel"
+    ego_camera_topic: str = "/camera/ego/image_raw"
+    left_wrist_camera_topic: str = "/camera/left_wrist/image_raw"
+    right_wrist_camera_topic: str = "/camera/right_wrist/image_raw"
+    instruction_topic: str = "/instruction"
+    reset_topic: str = "/sim/reset"
+    task_topic: str = "/sim/task"
+    success_topic: str = "/sim/success"
+    milestones_topic: str = "/sim/milestones"
+    stats_topic: str = "/sim/stats"
+    action_chunk_topic: str = "/xr1/action_chunk"
+
+    # --- scripted expert (publishes ActionChunks from privileged state) ---
+    expert_enabled: bool = False
+    expert_replan_steps: int = 10  # publish a new chunk after this many chunk steps
+    expert_chunk_dt: float = 1.0 / 30.0  # s between actions in a chunk
+
+    def __post_init__(self) -> None:
+        positive = ("physics_timestep", "control_rate_hz", "joint_state_rate_hz",
+                    "camera_rate_hz", "watchdog_timeout_ms", "expert_chunk_dt")
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"sim config: {name} must be a positive finite number, got {value}")
+        if not (math.isfinite(self.speed) and self.speed >= 0):
+            raise ValueError(f"sim config: speed must be >= 0 (0 = as fast as possible), got {self.speed}")
+        if self.camera_width <= 0 or self.camera_height <= 0:
+            raise ValueError("sim config: camera_width and camera_height must be positive")
+        if self.cube_x_min > self.cube_x_max or self.cube_y_min > self.cube_y_max:
+            raise ValueError("sim config: cube ranges need min <= max")
+        if self.expert_replan_steps <= 0:
+            raise ValueError("sim config: expert_replan_steps must be positive")
+        if self.control_rate_hz * self.physics_timestep > 1.0 + 1e-9:
+            raise ValueError("sim config: control period must be at least one physics step")
+
+    def resolve(self, path: str) -> Path:
+        """A config path: absolute as given, else relative to the repository root."""
+        p = Path(path)
+        return p if p.is_absolute() else REPO_ROOT / p
+
+    def replace(self, **changes: object) -> SimConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def load_config(path: str | Path | None) -> SimConfig:
+    """Load `sim_bridge: ros__parameters:` from a params YAML (None -> defaults)."""
+    if path is None:
+        return SimConfig()
+    try:
+        from xr1_msgs_py.params import load_params
+    except ImportError:  # the message layer not installed yet: same contract, local reader
+        from sim_bridge._params import load_params
+    return load_params(path, NODE_NAME, SimConfig)
