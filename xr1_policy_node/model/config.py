@@ -1,0 +1,277 @@
+"""Typed, validated configuration of the XR-1 policy (VLM + DiT + Choice Policy head).
+
+Every field says what it means; a bad value fails at construction with the field's name.
+`to_dict` / `from_dict` go through `dataclasses` so they cannot drift from the fields.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+CAMERAS: tuple[str, ...] = ("ego", "left_wrist", "right_wrist")
+ACTION_KINDS: frozenset[str] = frozenset(
+    {"ee_delta_pos", "ee_delta_rot", "gripper_abs", "base_vel", "joint_delta", "joint_abs"}
+)
+INFERENCE_HEADS: frozenset[str] = frozenset({"flow", "choice"})
+DTYPES: frozenset[str] = frozenset({"float32", "bfloat16", "float16"})
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown or out of range."""
+
+
+@dataclass(frozen=True)
+class LayoutEntry:
+    """One named slice of the action vector (ARCHITECTURE.md, action layout v1)."""
+
+    name: str
+    start: int  # first index in the action vector
+    stop: int  # one past the last index
+    kind: str  # one of ACTION_KINDS
+    masked: bool = False  # masked dims are ignored by decode and by the loss
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            raise ConfigError("action_layout: entry with an empty name")
+        if not (0 <= self.start < self.stop):
+            raise ConfigError(f"action_layout[{self.name}]: bad slice {self.start}:{self.stop}")
+        if self.kind not in ACTION_KINDS:
+            raise ConfigError(
+                f"action_layout[{self.name}]: kind {self.kind!r} not in {sorted(ACTION_KINDS)}"
+            )
+
+
+# Action layout v1 of our robot (D = 19), the same table as config/robots/xr1_bimanual/robot.yaml.
+DEFAULT_ACTION_LAYOUT: tuple[LayoutEntry, ...] = (
+    LayoutEntry("left_ee_pos", 0, 3, "ee_delta_pos"),
+    LayoutEntry("left_ee_rot", 3, 6, "ee_delta_rot"),
+    LayoutEntry("left_gripper", 6, 7, "gripper_abs"),
+    LayoutEntry("right_ee_pos", 7, 10, "ee_delta_pos"),
+    LayoutEntry("right_ee_rot", 10, 13, "ee_delta_rot"),
+    LayoutEntry("right_gripper", 13, 14, "gripper_abs"),
+    LayoutEntry("base_twist", 14, 17, "base_vel"),
+    LayoutEntry("waist_yaw", 17, 18, "joint_delta"),
+    LayoutEntry("torso_lift", 18, 19, "joint_delta"),
+)
+
+
+@dataclass(frozen=True)
+class DiTConfig:
+    """The action expert. Layer count, head_dim and KV heads are the VLM's (not set here)."""
+
+    hidden_size: int  # DiT width d
+    intermediate_size: int  # SwiGLU width (the paper's 2B/5B: 4 d)
+    num_attention_heads: int  # query heads; d / head_dim in the paper's sizes
+    time_freq_dim: int = 256  # sinusoidal features of tau
+    cond_dim: int = 256  # width of the shared (adaLN-single) timestep embedding
+
+    def __post_init__(self) -> None:
+        for name in ("hidden_size", "intermediate_size", "num_attention_heads", "time_freq_dim",
+                     "cond_dim"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"dit.{name} must be > 0, got {getattr(self, name)}")
+        if self.time_freq_dim % 2:
+            raise ConfigError(f"dit.time_freq_dim must be even, got {self.time_freq_dim}")
+
+
+@dataclass(frozen=True)
+class ChoiceConfig:
+    """Choice Policy head on the VLM: K candidate chunks and K scores."""
+
+    num_candidates: int = 5  # K
+    state_mlp_hidden: int = 0  # hidden width of the state MLP; 0 -> the VLM hidden size
+
+    def __post_init__(self) -> None:
+        if self.num_candidates < 1:
+            raise ConfigError(f"choice.num_candidates must be >= 1, got {self.num_candidates}")
+        if self.state_mlp_hidden < 0:
+            raise ConfigError(f"choice.state_mlp_hidden must be >= 0, got {self.state_mlp_hidden}")
+
+
+@dataclass(frozen=True)
+class XR1Config:
+    """Whole-policy configuration. `vlm` holds `transformers.Qwen3VLConfig` keyword arguments."""
+
+    name: str  # preset name, informational
+    vlm: dict[str, Any]  # Qwen3VLConfig(**vlm): text_config, vision_config, token ids, tying
+    dit: DiTConfig
+    choice: ChoiceConfig = field(default_factory=ChoiceConfig)
+    chunk_size: int = 30  # H, actions per chunk
+    action_dim: int = 19  # D, must equal the layout's extent
+    state_dim: int = 32  # S, length of the policy's state input
+    action_layout: tuple[LayoutEntry, ...] = DEFAULT_ACTION_LAYOUT
+    cameras: tuple[str, ...] = CAMERAS  # views fed to the VLM, in prompt order
+    min_pixels: int = 32 * 32  # image sizing: each view resized to a multiple of 32 within
+    max_pixels: int = 160_000  # [min_pixels, max_pixels] (XR-1 default 160,000)
+    max_image_side: int = 4096  # larger input images are rejected, not resized
+    max_instruction_tokens: int = 128
+    num_steps: int = 5  # Euler steps at inference
+    step_dt: float = 0.2  # Euler step size; num_steps * step_dt must be <= 1
+    inference_head: str = "flow"  # "flow" (DiT) or "choice" (lowest-score candidate, one pass)
+    max_prefix: int = 6  # longest committed-action prefix (trained 1..max_prefix)
+    prefix_prob: float = 0.5  # probability a training sample gets a clean prefix
+    flow_samples_per_vlm_pass: int = 4  # timesteps per sample sharing one VLM pass
+    tau_beta_alpha: float = 1.5  # u ~ Beta(alpha, 1), tau = (1 - u) * tau_scale
+    tau_scale: float = 0.999
+    ntp_weight: float = 0.1  # lambda of L_NTP
+    dtype: str = "float32"  # weights and compute dtype
+
+    def __post_init__(self) -> None:
+        for name in ("chunk_size", "action_dim", "state_dim", "num_steps", "max_instruction_tokens",
+                     "min_pixels", "max_pixels", "max_image_side", "flow_samples_per_vlm_pass"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.min_pixels > self.max_pixels:
+            raise ConfigError(f"min_pixels {self.min_pixels} > max_pixels {self.max_pixels}")
+        if not (self.step_dt > 0 and self.num_steps * self.step_dt <= 1 + 1e-6):
+            raise ConfigError(
+                f"step_dt {self.step_dt} with num_steps {self.num_steps} must integrate within tau<=1"
+            )
+        if self.inference_head not in INFERENCE_HEADS:
+            raise ConfigError(f"inference_head {self.inference_head!r} not in {sorted(INFERENCE_HEADS)}")
+        if self.dtype not in DTYPES:
+            raise ConfigError(f"dtype {self.dtype!r} not in {sorted(DTYPES)}")
+        if not (0 <= self.max_prefix < self.chunk_size):
+            raise ConfigError(f"max_prefix must be in [0, chunk_size), got {self.max_prefix}")
+        if not (0.0 <= self.prefix_prob <= 1.0):
+            raise ConfigError(f"prefix_prob must be in [0, 1], got {self.prefix_prob}")
+        if not (0.0 < self.tau_scale <= 1.0) or self.tau_beta_alpha <= 0:
+            raise ConfigError("tau_scale must be in (0, 1] and tau_beta_alpha > 0")
+        if not self.cameras or len(set(self.cameras)) != len(self.cameras):
+            raise ConfigError(f"cameras must be non-empty and unique, got {self.cameras}")
+        for cam in self.cameras:
+            if cam not in CAMERAS:
+                raise ConfigError(f"camera {cam!r} not in {CAMERAS}")
+        self._check_layout()
+        self._check_vlm()
+
+    def _check_layout(self) -> None:
+        covered = [False] * self.action_dim
+        names = set()
+        for e in self.action_layout:
+            if e.name in names:
+                raise ConfigError(f"action_layout: duplicate name {e.name!r}")
+            names.add(e.name)
+            if e.stop > self.action_dim:
+                raise ConfigError(
+                    f"action_layout[{e.name}]: slice {e.start}:{e.stop} beyond action_dim {self.action_dim}"
+                )
+            for i in range(e.start, e.stop):
+                if covered[i]:
+                    raise ConfigError(f"action_layout[{e.name}]: index {i} covered twice")
+                covered[i] = True
+        if not all(covered):
+            missing = [i for i, c in enumerate(covered) if not c]
+            raise ConfigError(f"action_layout leaves action indices {missing} uncovered")
+
+    def _check_vlm(self) -> None:
+        text = self.vlm.get("text_config")
+        if not isinstance(text, dict) or not isinstance(self.vlm.get("vision_config"), dict):
+            raise ConfigError("vlm must hold dicts text_config and vision_config")
+        for key in ("hidden_size", "num_hidden_layers", "num_attention_heads",
+                    "num_key_value_heads", "head_dim"):
+            if key not in text:
+                raise ConfigError(f"vlm.text_config.{key} is required")
+        head_dim = text["head_dim"]
+        if head_dim % 2:
+            raise ConfigError(f"vlm.text_config.head_dim must be even, got {head_dim}")
+        if self.dit.num_attention_heads % text["num_key_value_heads"]:
+            raise ConfigError(
+                f"dit.num_attention_heads {self.dit.num_attention_heads} must be a multiple of the "
+                f"VLM's num_key_value_heads {text['num_key_value_heads']} (shared KV heads)"
+            )
+
+    # --- derived quantities -------------------------------------------------------------
+    @property
+    def text(self) -> dict[str, Any]:
+        return self.vlm["text_config"]
+
+    @property
+    def num_layers(self) -> int:
+        return int(self.text["num_hidden_layers"])
+
+    @property
+    def head_dim(self) -> int:
+        return int(self.text["head_dim"])
+
+    @property
+    def action_loss_mask(self) -> list[bool]:
+        """Per action dimension: True where the layout does not mask it."""
+        mask = [True] * self.action_dim
+        for e in self.action_layout:
+            if e.masked:
+                for i in range(e.start, e.stop):
+                    mask[i] = False
+        return mask
+
+    def replace(self, **changes: Any) -> XR1Config:
+        return dataclasses.replace(self, **changes)
+
+    # --- (de)serialisation ----------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["action_layout"] = [dataclasses.asdict(e) for e in self.action_layout]
+        d["cameras"] = list(self.cameras)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], source: str = "config") -> XR1Config:
+        d = dict(d)
+        _check_keys(cls, d, source)
+        try:
+            d["dit"] = _build(DiTConfig, d["dit"], f"{source}.dit")
+            if "choice" in d:
+                d["choice"] = _build(ChoiceConfig, d["choice"], f"{source}.choice")
+            if "action_layout" in d:
+                d["action_layout"] = tuple(
+                    _build(LayoutEntry, e, f"{source}.action_layout[{i}]")
+                    for i, e in enumerate(d["action_layout"])
+                )
+            if "cameras" in d:
+                d["cameras"] = tuple(d["cameras"])
+            cfg = cls(**d)
+        except (TypeError, KeyError) as e:
+            raise ConfigError(f"{source}: {e}") from e
+        _check_types(cfg, source)
+        return cfg
+
+
+def _check_keys(cls: type, d: Any, source: str) -> None:
+    if not isinstance(d, dict):
+        raise ConfigError(f"{source}: expected an object, got {type(d).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - set(fields))
+    if unknown:
+        raise ConfigError(f"{source}: unknown keys {unknown}")
+    required = [
+        n for n, f in fields.items()
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    ]
+    missing = sorted(set(required) - set(d))
+    if missing:
+        raise ConfigError(f"{source}: missing keys {missing}")
+
+
+def _build(cls: type, d: Any, source: str) -> Any:
+    _check_keys(cls, d, source)
+    obj = cls(**d)
+    _check_types(obj, source)
+    return obj
+
+
+def _check_types(obj: Any, source: str) -> None:
+    """Reject values whose JSON type does not match the field's annotation (int vs str etc.)."""
+    simple = {"int": int, "float": (int, float), "str": str, "bool": bool}
+    for f in dataclasses.fields(obj):
+        want = simple.get(str(f.type))
+        if want is None:
+            continue
+        v = getattr(obj, f.name)
+        bad = not isinstance(v, want) or (want is int and isinstance(v, bool))
+        if isinstance(v, float) and not math.isfinite(v):
+            bad = True
+        if bad:
+            raise ConfigError(f"{source}.{f.name}: expected {f.type}, got {type(v).__name__} {v!r}")

@@ -1,0 +1,58 @@
+"""Flow matching pieces (paper section 2): tau = 1 is clean data, tau = 0 is noise.
+
+noisy = tau * a + (1 - tau) * eps, target velocity a - eps, inference a <- a + dt * v from tau = 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+
+VelocityField = Callable[[torch.Tensor, torch.Tensor, int], torch.Tensor]  # (x, tau_tokens, step)
+
+
+def sample_tau(n: int, generator: torch.Generator, alpha: float = 1.5, scale: float = 0.999,
+               device: torch.device | str = "cpu") -> torch.Tensor:
+    """tau = (1 - u) * scale with u ~ Beta(alpha, 1).
+
+    Beta(alpha, 1) has CDF u^alpha, so u = U^(1/alpha) with U uniform: exact, and driven by our
+    own generator (torch.distributions cannot take one).
+    """
+    uni = torch.rand(n, generator=generator, device=device)
+    return (1.0 - uni.pow(1.0 / alpha)) * scale
+
+
+def noisy_actions(actions: torch.Tensor, eps: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
+    """tau * a + (1 - tau) * eps, tau broadcast per sample (B,) or per token (B, H)."""
+    t = tau.view(*tau.shape, *([1] * (actions.dim() - tau.dim())))
+    return t * actions + (1 - t) * eps
+
+
+def euler_integrate(
+    field: VelocityField,
+    x0: torch.Tensor,  # (B, H, D) noise at tau = 0
+    num_steps: int,
+    dt: float,
+    fixed: torch.Tensor | None = None,  # (B, P, D) clean prefix actions, held through integration
+    on_step: Callable[[int], None] | None = None,
+) -> torch.Tensor:
+    """Integrate x from tau = 0 with `num_steps` Euler steps of `dt`.
+
+    The first P tokens are clean (tau = 1 in their conditioning) and are put back after every
+    step, so they leave the integrator exactly as they came in.
+    """
+    x = x0.clone()
+    p = 0 if fixed is None else fixed.shape[1]
+    if p:
+        x[:, :p] = fixed
+    b, h = x.shape[:2]
+    for i in range(num_steps):
+        tau_tokens = torch.full((b, h), i * dt, dtype=torch.float32, device=x.device)
+        tau_tokens[:, :p] = 1.0
+        x = x + dt * field(x, tau_tokens, i)
+        if p:
+            x[:, :p] = fixed
+        if on_step is not None:
+            on_step(i)
+    return x

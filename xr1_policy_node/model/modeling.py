@@ -1,0 +1,143 @@
+"""XR-1 model: Qwen3-VL (transformers, unmodified) + Choice Policy head + DiT action expert.
+
+One VLM pass over [vision-language prompt, state token, action queries, score queries] with the
+cache on; the DiT then reads each layer's cached K/V of the prompt tokens only. State dict keys
+of the VLM are Qwen3-VL's own (`model.language_model.*`, `model.visual.*`, `lm_head.weight`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+from transformers import Qwen3VLConfig, Qwen3VLModel
+from transformers.cache_utils import DynamicCache
+
+from .choice import ChoiceHead
+from .config import XR1Config
+from .dit import KV, ActionExpert
+from .flow import euler_integrate
+from .prompt import PrefixInputs
+
+TORCH_DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16, "float16": torch.float16}
+
+
+def qwen3vl_config(cfg: XR1Config) -> Qwen3VLConfig:
+    vcfg = Qwen3VLConfig(**cfg.vlm)
+    vcfg._attn_implementation = "sdpa"
+    vcfg.text_config._attn_implementation = "sdpa"
+    vcfg.vision_config._attn_implementation = "sdpa"
+    return vcfg
+
+
+@dataclass
+class Prefix:
+    """What one VLM pass leaves for the DiT and the Choice Policy head."""
+
+    kv: tuple[KV, ...]  # per layer, context (image + text) tokens only
+    ctx_mask: torch.Tensor | None  # (B, L) bool, None when nothing is padded
+    start_pos: torch.Tensor  # (B,) max(M-RoPE positions of the context) + 1
+    candidates: torch.Tensor  # (B, K, H, D) Choice Policy chunks (normalised)
+    scores: torch.Tensor  # (B, K) predicted L1 errors
+
+    def repeat(self, n: int) -> Prefix:
+        """The same context for n DiT samples per VLM sample (training: 4 taus per pass)."""
+        if n == 1:
+            return self
+        rep = lambda t: t.repeat_interleave(n, dim=0)  # noqa: E731
+        return Prefix(tuple((rep(k), rep(v)) for k, v in self.kv),
+                      None if self.ctx_mask is None else rep(self.ctx_mask), rep(self.start_pos),
+                      self.candidates, self.scores)
+
+
+class XR1Model(nn.Module):
+    def __init__(self, cfg: XR1Config) -> None:
+        super().__init__()
+        self.cfg = cfg
+        vcfg = qwen3vl_config(cfg)
+        text = vcfg.text_config
+        self.model = Qwen3VLModel(vcfg)
+        self.lm_head = nn.Linear(text.hidden_size, text.vocab_size, bias=False)
+        if vcfg.tie_word_embeddings:
+            self.lm_head.weight = self.model.language_model.embed_tokens.weight
+        self.choice_head = ChoiceHead(cfg.choice, text.hidden_size, cfg.state_dim, cfg.chunk_size,
+                                      cfg.action_dim)
+        self.action_expert = ActionExpert(cfg.dit, text, cfg.action_dim, cfg.state_dim)
+
+    @property
+    def tied(self) -> bool:
+        return self.lm_head.weight is self.model.language_model.embed_tokens.weight
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.lm_head.weight.dtype
+
+    @property
+    def device(self) -> torch.device:
+        return self.lm_head.weight.device
+
+    # --- the VLM prefix ----------------------------------------------------------------------
+    def encode_prefix(self, inputs: PrefixInputs, state: torch.Tensor) -> Prefix:
+        """One VLM pass; state: (B, S) normalised."""
+        ids = inputs.input_ids
+        b, n_ctx = ids.shape
+        padded = bool((inputs.attention_mask == 0).any())
+        mask = inputs.attention_mask if padded else None
+        pos_ctx, _ = self.model.get_rope_index(ids, inputs.mm_token_type_ids, inputs.image_grid_thw,
+                                               attention_mask=mask)
+        start = pos_ctx.amax(dim=(0, 2)) + 1  # (B,): an image advances positions by its side
+        extra = self.choice_head.tokens(state, self.dtype)
+        n_extra = extra.shape[1]
+        pos_extra = (start[:, None] + torch.arange(n_extra, device=ids.device))[None].expand(3, b, -1)
+        embeds = torch.cat([self.model.get_input_embeddings()(ids), extra], dim=1)
+        full_mask = None
+        if padded:
+            full_mask = torch.cat([mask, mask.new_ones(b, n_extra)], dim=1)
+        # Qwen3VLModel finds the image placeholders in inputs_embeds by their embedding.
+        out = self.model(
+            inputs_embeds=embeds, attention_mask=full_mask,
+            position_ids=torch.cat([pos_ctx, pos_extra], dim=2),
+            pixel_values=inputs.pixel_values, image_grid_thw=inputs.image_grid_thw,
+            cache=DynamicCache(config=self.model.config.text_config), use_cache=True,
+        )
+        kv = tuple((layer.keys[:, :, :n_ctx], layer.values[:, :, :n_ctx]) for layer in out.cache.layers)
+        cands, scores = self.choice_head.read(out.last_hidden_state[:, n_ctx:])
+        return Prefix(kv, None if mask is None else mask.bool(), start, cands, scores)
+
+    # --- the action expert ---------------------------------------------------------------------
+    def velocity(self, prefix: Prefix, state: torch.Tensor, noisy: torch.Tensor,
+                 tau_tokens: torch.Tensor) -> torch.Tensor:
+        return self.action_expert(state.to(self.dtype), noisy.to(self.dtype), tau_tokens, prefix.kv,
+                                  prefix.start_pos, prefix.ctx_mask)
+
+    @torch.no_grad()
+    def sample(
+        self,
+        inputs: PrefixInputs | None,  # may be None when `prefix` is given and not recomputed
+        state: torch.Tensor,  # (B, S) normalised
+        noise: torch.Tensor,  # (B, H, D)
+        fixed: torch.Tensor | None = None,  # (B, P, D) normalised committed prefix
+        num_steps: int | None = None,
+        dt: float | None = None,
+        recompute_prefix: bool = False,  # benchmark/check mode: a VLM pass at every step
+        on_event: Callable[[str], None] | None = None,
+        prefix: Prefix | None = None,
+    ) -> tuple[torch.Tensor, Prefix]:
+        """Flow-matching actions (normalised, float32) from N(0, I) noise, and the prefix used."""
+        num_steps = self.cfg.num_steps if num_steps is None else num_steps
+        dt = self.cfg.step_dt if dt is None else dt
+        note = on_event or (lambda _name: None)
+        if prefix is None:
+            prefix = self.encode_prefix(inputs, state)
+        note("vlm_prefix")
+
+        def field(x: torch.Tensor, tau_tokens: torch.Tensor, step: int) -> torch.Tensor:
+            p = self.encode_prefix(inputs, state) if recompute_prefix else prefix
+            return self.velocity(p, state, x, tau_tokens).float()
+
+        fixed32 = None if fixed is None else fixed.float()
+        out = euler_integrate(field, noise.float(), num_steps, dt, fixed32,
+                              on_step=lambda i: note(f"euler_step_{i}"))
+        return out, prefix

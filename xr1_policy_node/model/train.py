@@ -1,0 +1,133 @@
+"""One training step: L = L_flow + (WTA L1 + score regression) + lambda * L_NTP.
+
+Each sample gets one VLM pass and `flow_samples_per_vlm_pass` (4) flow-matching timesteps that
+share its K/V. With probability `prefix_prob` a sample's first P ~ U{1..max_prefix} actions are
+given clean (tau = 1, excluded from the loss), as XR-0 trains asynchronous execution.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .flow import noisy_actions, sample_tau
+from .losses import choice_loss, flow_loss, ntp_loss
+from .modeling import XR1Model
+from .norm import NormStats
+from .observation import Observation, check_observation
+from .prompt import Preprocessor
+
+
+@dataclass
+class NTPBatch:
+    """Vision-language co-training data (text only here): ids, labels (-100 = ignore)."""
+
+    input_ids: torch.Tensor  # (B, L)
+    labels: torch.Tensor  # (B, L)
+    attention_mask: torch.Tensor | None = None
+
+
+@dataclass
+class TrainBatch:
+    observations: Sequence[Observation]
+    instructions: Sequence[str]
+    actions: np.ndarray  # (B, H, D) denormalised, relative to each observation's state
+    action_mask: np.ndarray | None = None  # (B, D) bool, False where the robot lacks a dimension
+    ntp: NTPBatch | None = None
+
+
+class Trainer:
+    def __init__(self, model: XR1Model, preprocessor: Preprocessor, norm: NormStats,
+                 optimizer: torch.optim.Optimizer | None = None, lr: float = 1e-3, seed: int = 0,
+                 max_grad_norm: float = 1.0) -> None:
+        self.model = model
+        self.pre = preprocessor
+        self.norm = norm
+        self.cfg = model.cfg
+        self.opt = optimizer or torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
+        self.gen = torch.Generator(device=model.device).manual_seed(seed)
+        self.max_grad_norm = max_grad_norm
+
+    def _inputs(self, batch: TrainBatch):
+        cfg = self.cfg
+        b = len(batch.observations)
+        if len(batch.instructions) != b:
+            raise ValueError(f"{b} observations but {len(batch.instructions)} instructions")
+        actions = np.asarray(batch.actions)
+        if actions.shape != (b, cfg.chunk_size, cfg.action_dim) or not np.all(np.isfinite(actions)):
+            raise ValueError(f"actions must be finite with shape {(b, cfg.chunk_size, cfg.action_dim)}")
+        samples, states = [], []
+        for obs, text in zip(batch.observations, batch.instructions, strict=True):
+            images, state = check_observation(obs, cfg)
+            samples.append((images, self.pre.instruction_ids(text)))
+            states.append(self.norm.normalise_state(state))
+        dim_mask = np.array(cfg.action_loss_mask, dtype=bool)[None].repeat(b, 0)
+        if batch.action_mask is not None:
+            if np.shape(batch.action_mask) != (b, cfg.action_dim):
+                raise ValueError(f"action_mask must be (B, D) = {(b, cfg.action_dim)}")
+            dim_mask &= np.asarray(batch.action_mask, dtype=bool)
+        dev, dt = self.model.device, self.model.dtype
+        inputs = self.pre.batch(samples).to(dev, dt)
+        state = torch.from_numpy(np.stack(states)).to(dev)
+        acts = torch.from_numpy(self.norm.normalise_actions(actions)).to(dev)
+        mask = torch.from_numpy(dim_mask).to(dev, torch.float32)[:, None, :]  # (B, 1, D)
+        return inputs, state, acts, mask
+
+    def _prefix_lengths(self, n: int) -> torch.Tensor:
+        cfg, dev = self.cfg, self.model.device
+        if cfg.max_prefix == 0 or cfg.prefix_prob == 0:
+            return torch.zeros(n, dtype=torch.long, device=dev)
+        use = torch.rand(n, generator=self.gen, device=dev) < cfg.prefix_prob
+        length = torch.randint(1, cfg.max_prefix + 1, (n,), generator=self.gen, device=dev)
+        return torch.where(use, length, torch.zeros_like(length))
+
+    def losses(self, batch: TrainBatch) -> dict[str, torch.Tensor]:
+        cfg, model = self.cfg, self.model
+        inputs, state, acts, dim_mask = self._inputs(batch)
+        b, h, d = acts.shape
+        n = cfg.flow_samples_per_vlm_pass
+        prefix = model.encode_prefix(inputs, state)
+
+        # Flow matching: n timesteps per sample, one VLM pass.
+        a = acts.repeat_interleave(n, 0)
+        eps = torch.randn(a.shape, generator=self.gen, device=a.device)
+        tau = sample_tau(b * n, self.gen, cfg.tau_beta_alpha, cfg.tau_scale, a.device)
+        tau_tok = tau[:, None].expand(b * n, h).clone()
+        clean = torch.arange(h, device=a.device)[None] < self._prefix_lengths(b * n)[:, None]
+        tau_tok[clean] = 1.0
+        x_t = noisy_actions(a, eps, tau_tok)  # clean prefix tokens: exactly a
+        v = model.velocity(prefix.repeat(n), state.repeat_interleave(n, 0), x_t, tau_tok)
+        flow_mask = dim_mask.repeat_interleave(n, 0) * (~clean).float()[:, :, None]
+        l_flow = flow_loss(v, a - eps, flow_mask)
+
+        # Choice Policy on the VLM.
+        ch = choice_loss(prefix.candidates, prefix.scores, acts, dim_mask)
+        out = {"flow": l_flow, "wta": ch.wta, "score": ch.score}
+        total = l_flow + ch.wta + ch.score
+        if batch.ntp is not None:
+            l_ntp = self._ntp(batch.ntp)
+            out["ntp"] = l_ntp
+            total = total + cfg.ntp_weight * l_ntp
+        out["total"] = total
+        return out
+
+    def _ntp(self, ntp: NTPBatch) -> torch.Tensor:
+        dev = self.model.device
+        mask = None if ntp.attention_mask is None else ntp.attention_mask.to(dev)
+        hidden = self.model.model(input_ids=ntp.input_ids.to(dev), attention_mask=mask).last_hidden_state
+        return ntp_loss(self.model.lm_head(hidden), ntp.labels.to(dev))
+
+    def train_step(self, batch: TrainBatch) -> dict[str, float]:
+        """One optimiser step; returns the loss terms as floats."""
+        self.model.train()
+        losses = self.losses(batch)
+        self.opt.zero_grad(set_to_none=True)
+        losses["total"].backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.max_grad_norm)
+        self.opt.step()
+        out = {k: float(v.detach()) for k, v in losses.items()}
+        out["grad_norm"] = float(grad_norm)
+        return out
