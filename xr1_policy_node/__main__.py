@@ -1,0 +1,101 @@
+"""`python -m xr1_policy_node --config config/node.yaml [--checkpoint DIR]`: the policy node."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import signal
+import sys
+import threading
+
+NODE_NAME = "xr1_policy_node"
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m xr1_policy_node", description=__doc__)
+    p.add_argument("--config", default="config/node.yaml", help="ROS 2 params YAML")
+    p.add_argument("--checkpoint", help="checkpoint directory (overrides the config)")
+    p.add_argument("--role", choices=("combined", "inference", "executor"),
+                   help="override the config's role")
+    p.add_argument("--dry-run", action="store_true", help="compute everything, publish no command")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one config field (YAML value), e.g. --set worker=thread")
+    return p.parse_args(argv)
+
+
+def load_config(args: argparse.Namespace):
+    import yaml
+
+    from xr1_policy_node.runtime.config import NodeConfig
+    from xr1_policy_node.runtime.params import load_params
+
+    cfg = load_params(args.config, NODE_NAME, NodeConfig)
+    changes = {}
+    names = {f.name: f for f in dataclasses.fields(NodeConfig)}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep or key not in names:
+            raise SystemExit(f"--set {item!r}: expected KEY=VALUE with KEY one of "
+                             f"{sorted(names)}")
+        val = yaml.safe_load(value)
+        want = type(getattr(cfg, key))
+        if want is float and isinstance(val, int):
+            val = float(val)
+        if want is str and val is None:
+            val = ""
+        if not isinstance(val, want):
+            raise SystemExit(f"--set {key}: expected {want.__name__}, got {value!r}")
+        changes[key] = val
+    if args.checkpoint:
+        changes["checkpoint"] = args.checkpoint
+    if args.role:
+        changes["role"] = args.role
+    if args.dry_run:
+        changes["dry_run"] = True
+    return dataclasses.replace(cfg, **changes)
+
+
+def main(args: list[str] | None = None) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    argv = sys.argv[1:] if args is None else args
+    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    own = argv[:argv.index("--ros-args")] if ros_args else argv
+    try:
+        cfg = load_config(parse_args(own))
+    except (OSError, ValueError, TypeError) as e:
+        print(f"xr1_policy_node: {e}", file=sys.stderr)
+        return 2
+
+    from xr1_policy_node.node import PolicyNode
+
+    # Our own SIGINT/SIGTERM handling: the context must stay up long enough to publish a
+    # final hold command.
+    rclpy.init(args=["xr1_policy_node", *ros_args],
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    node = None
+    try:
+        node = PolicyNode(cfg)
+        executor = MultiThreadedExecutor(num_threads=3)
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.hold_and_close()
+            node.get_logger().info("shut down: robot left holding")
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""Typed, frozen configuration of the policy node (loaded from config/node.yaml).
+
+Every field says what it means and its unit; ``__post_init__`` rejects values that would make
+the node unsafe or meaningless, naming the field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+ROLES = ("combined", "inference", "executor")
+WORKER_KINDS = ("process", "thread")
+DEGRADE_POLICIES = ("slow", "hold")
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    # "combined": inference and execution in one node; "inference": publish /xr1/action_chunk
+    # only (GPU box); "executor": consume /xr1/action_chunk and drive the robot.
+    role: str = "combined"
+    # Checkpoint directory of the policy (empty: must be given by --checkpoint; unused by the
+    # executor role).
+    checkpoint: str = ""
+    # Scripted stand-in policy instead of a checkpoint (tests, benchmarks): wave | still |
+    # nan_after:N | raise_after:N | sleep:S (see runtime/scripted_policy.py). Empty: none.
+    scripted_policy: str = ""
+    # Robot description YAML (joint order, limits, action layout), relative to the repo root
+    # or absolute.
+    robot_description: str = "config/robots/xr1_bimanual/robot.yaml"
+    # Control tick rate [Hz]: ruckig update + one JointTrajectory/Twist command per tick.
+    control_rate_hz: float = 100.0
+    # Rate of actions inside a chunk [Hz] (step_dt = 1 / chunk_rate_hz) when the policy does
+    # not say otherwise.
+    chunk_rate_hz: float = 30.0
+    # Start the next inference when fewer than this many actions of the current chunk remain.
+    trigger_remaining: int = 10
+    # Trained prefix budget: the most committed actions the model was trained to take as a
+    # clean prefix (XR-0: 1..6). Latency beyond budget * step_dt triggers degradation.
+    max_prefix_steps: int = 6
+    # What to do when inference latency exceeds the prefix budget: "slow" scales the chunk
+    # clock down (never below min_chunk_clock_scale, then holds); "hold" stops and waits.
+    degrade_policy: str = "slow"
+    # Lowest chunk clock scale in "slow" degradation (1.0 = real time).
+    min_chunk_clock_scale: float = 0.3
+    # Expected image size of every camera [px]; frames of another size are rejected.
+    image_width: int = 224
+    image_height: int = 224
+    # A camera frame older than this (receive time, node clock) makes the camera stale [s].
+    camera_staleness_s: float = 0.5
+    # A joint state older than this makes joint_states stale -> hold [s].
+    joint_state_staleness_s: float = 0.2
+    # Largest |camera stamp - joint state stamp| for an observation to be formed [s].
+    camera_state_tolerance_s: float = 0.25
+    # Longest accepted instruction in UTF-8 bytes; longer ones are rejected (not truncated).
+    max_instruction_bytes: int = 1024
+    # Compute everything but publish no command (JointTrajectory / Twist).
+    dry_run: bool = False
+    # Where inference runs: "process" (own process, images via shared memory) or "thread"
+    # (same process; only for comparison in the benchmark: it holds the GIL).
+    worker: str = "process"
+    # Extra delay added after each inference [s]: emulates a slower accelerator in tests.
+    inference_extra_delay_s: float = 0.0
+    # Follow /clock (sim time). Declared by rclpy itself; set here so one YAML says it all.
+    use_sim_time: bool = False
+    # Time base of observations: "stamp" = message header stamps (they are on the node's
+    # clock: sim time with the sim, synced clocks on a robot); "receive" = node clock at
+    # receipt (for sensors on an unsynced clock).
+    time_base: str = "stamp"
+    # Rate of /xr1/status and /diagnostics [Hz].
+    status_rate_hz: float = 5.0
+    # Seconds given to the worker process to load the checkpoint before it is a fault.
+    worker_start_timeout_s: float = 120.0
+    # Inference taking longer than this is a fault: the request is abandoned, the robot holds.
+    inference_timeout_s: float = 10.0
+    # Lead time of each single-point JointTrajectory command [s] (time_from_start).
+    command_lead_s: float = 0.02
+    # Samples kept for latency percentiles.
+    latency_window: int = 200
+
+    def __post_init__(self) -> None:
+        def bad(name: str, why: str) -> ValueError:
+            return ValueError(f"node config: {name}={getattr(self, name)!r}: {why}")
+
+        if self.role not in ROLES:
+            raise bad("role", f"must be one of {ROLES}")
+        if self.worker not in WORKER_KINDS:
+            raise bad("worker", f"must be one of {WORKER_KINDS}")
+        if self.time_base not in ("stamp", "receive"):
+            raise bad("time_base", "must be 'stamp' or 'receive'")
+        if self.degrade_policy not in DEGRADE_POLICIES:
+            raise bad("degrade_policy", f"must be one of {DEGRADE_POLICIES}")
+        for name in ("control_rate_hz", "chunk_rate_hz", "status_rate_hz"):
+            if not getattr(self, name) > 0:
+                raise bad(name, "must be > 0")
+        if self.chunk_rate_hz > self.control_rate_hz:
+            raise bad("chunk_rate_hz", "must not exceed control_rate_hz")
+        for name in ("trigger_remaining", "max_prefix_steps", "image_width", "image_height",
+                     "max_instruction_bytes", "latency_window"):
+            if getattr(self, name) < 1:
+                raise bad(name, "must be >= 1")
+        if not 0.0 < self.min_chunk_clock_scale <= 1.0:
+            raise bad("min_chunk_clock_scale", "must be in (0, 1]")
+        for name in ("camera_staleness_s", "joint_state_staleness_s", "camera_state_tolerance_s",
+                     "worker_start_timeout_s", "inference_timeout_s", "command_lead_s"):
+            if not getattr(self, name) > 0:
+                raise bad(name, "must be > 0")
+        if self.inference_extra_delay_s < 0:
+            raise bad("inference_extra_delay_s", "must be >= 0")
+
+    @property
+    def control_dt(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+    @property
+    def step_dt(self) -> float:
+        return 1.0 / self.chunk_rate_hz

@@ -1,0 +1,161 @@
+"""The work the inference worker does, independent of where it runs (process or thread).
+
+``infer``: re-express the committed prefix relative to the new observation's state, run the
+policy, reject non-finite output, and solve IK for the whole chunk (so the control process only
+interpolates). ``solve``: IK only, for the executor role that receives raw chunks over DDS.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """How the worker builds its policy. Exactly one of checkpoint / scripted is used."""
+
+    robot_description: str
+    checkpoint: str = ""
+    # Name of a scripted policy (runtime/scripted_policy.py), for runtime tests and benches.
+    scripted: str = ""
+    # Extra seconds slept after each inference: emulates a slower accelerator.
+    extra_delay_s: float = 0.0
+    # Solve IK only (executor role): no policy is loaded.
+    solve_only: bool = False
+
+
+@dataclass(frozen=True)
+class InferRequest:
+    request_id: int
+    episode_id: int
+    stamp: float  # observation stamp [s]
+    q: np.ndarray  # observation joint positions (n,)
+    images: dict[str, np.ndarray]
+    instruction: str
+    warm_q: np.ndarray  # IK warm start (commanded joints now)
+    prefix_actions: np.ndarray | None = None  # (P, D) in the old chunk's reference frame
+    prefix_reference_q: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class SolveRequest:
+    request_id: int
+    episode_id: int
+    stamp: float
+    actions: np.ndarray  # (H, D), relative to reference_q
+    reference_q: np.ndarray
+    warm_q: np.ndarray
+
+
+@dataclass(frozen=True)
+class JobResult:
+    request_id: int
+    episode_id: int
+    stamp: float
+    error: str = ""  # fault code ("model_nan", "model_error", "ik_error"); "" when fine
+    detail: str = ""
+    actions: np.ndarray | None = None  # (H, D) raw chunk (relative to q)
+    reference_q: np.ndarray | None = None
+    positions: np.ndarray | None = None  # (H, n) joint targets in robot joint order
+    base_twist: np.ndarray | None = None  # (H, 3)
+    clamps: int = 0
+    prefix_length: int = 0
+    timings: dict[str, float] = field(default_factory=dict)  # seconds
+
+
+class JobRunner:
+    """Owns the policy, codec and solver of one worker; every call returns a JobResult."""
+
+    def __init__(self, spec: PolicySpec) -> None:
+        from xr1_policy_node.kinematics import ActionCodec, ChunkSolver, RobotDescription
+
+        self._spec = spec
+        self.desc = RobotDescription.load(spec.robot_description)
+        self._codec = ActionCodec(self.desc)
+        self._solver = ChunkSolver(self.desc)
+        self._policy = None
+        self.source = "solver"
+        if spec.solve_only:
+            return
+        if spec.scripted:
+            from xr1_policy_node.runtime.scripted_policy import make_scripted_policy
+
+            self._policy = make_scripted_policy(spec.scripted, self.desc)
+            self.source = f"scripted:{spec.scripted}"
+        else:
+            from xr1_policy_node.model import Policy
+
+            self._policy = Policy.from_checkpoint(spec.checkpoint)
+            self.source = str(spec.checkpoint).rstrip("/").split("/")[-1] or "checkpoint"
+
+    def infer(self, req: InferRequest) -> JobResult:
+        from xr1_policy_node.model import Observation
+
+        assert self._policy is not None, "infer on a solve-only worker"
+        t0 = time.perf_counter()
+        prefix = None
+        if req.prefix_actions is not None and len(req.prefix_actions) > 0:
+            targets = self._codec.decode(req.prefix_actions, req.prefix_reference_q)
+            prefix = np.asarray(self._codec.encode(targets, req.q), dtype=np.float32)
+        obs = Observation(images=req.images, state=self._codec.state_vector(req.q))
+        t1 = time.perf_counter()
+        try:
+            out = self._policy.infer(obs, req.instruction, prefix=prefix)
+        except Exception as e:  # the model is untrusted here: report, never crash the worker
+            return JobResult(req.request_id, req.episode_id, req.stamp, error="model_error",
+                             detail=f"{type(e).__name__}: {e}")
+        if self._spec.extra_delay_s > 0:
+            time.sleep(self._spec.extra_delay_s)
+        t2 = time.perf_counter()
+        actions = np.asarray(out.actions, dtype=np.float32)
+        timings = {"preprocess": t1 - t0, "inference": t2 - t1,
+                   **{f"model_{k}": float(v) for k, v in dict(out.timings).items()}}
+        if actions.ndim != 2 or actions.shape[1] != self.desc.action_dim:
+            return JobResult(req.request_id, req.episode_id, req.stamp, error="model_error",
+                             detail=f"policy returned actions of shape {actions.shape}",
+                             timings=timings)
+        if not np.all(np.isfinite(actions)):
+            return JobResult(req.request_id, req.episode_id, req.stamp, error="model_nan",
+                             detail="policy returned non-finite actions", timings=timings)
+        res = self._solve(req.request_id, req.episode_id, req.stamp, actions, req.q, req.warm_q,
+                          timings)
+        return _with_prefix(res, 0 if prefix is None else len(prefix))
+
+    def solve(self, req: SolveRequest) -> JobResult:
+        actions = np.asarray(req.actions, dtype=np.float32)
+        if not np.all(np.isfinite(actions)):
+            return JobResult(req.request_id, req.episode_id, req.stamp, error="chunk_nan",
+                             detail="chunk has non-finite actions")
+        return self._solve(req.request_id, req.episode_id, req.stamp, actions, req.reference_q,
+                           req.warm_q, {})
+
+    def _solve(self, request_id: int, episode_id: int, stamp: float, actions: np.ndarray,
+               reference_q: np.ndarray, warm_q: np.ndarray, timings: dict[str, float]
+               ) -> JobResult:
+        t0 = time.perf_counter()
+        try:
+            jc = self._solver.solve(actions, np.asarray(reference_q, dtype=np.float64),
+                                    np.asarray(warm_q, dtype=np.float64))
+        except Exception as e:  # a bad chunk must not kill the worker; the robot holds
+            return JobResult(request_id, episode_id, stamp, error="ik_error",
+                             detail=f"{type(e).__name__}: {e}", timings=timings)
+        positions = np.asarray(jc.positions, dtype=np.float64)
+        twist = np.asarray(jc.base_twist, dtype=np.float64)
+        timings = {**timings, "ik": time.perf_counter() - t0}
+        if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(twist))):
+            return JobResult(request_id, episode_id, stamp, error="ik_nan",
+                             detail="IK produced non-finite joints", timings=timings)
+        return JobResult(request_id, episode_id, stamp, actions=actions,
+                         reference_q=np.asarray(reference_q, dtype=np.float64),
+                         positions=positions, base_twist=twist,
+                         clamps=int(np.sum(jc.clamp_counts)) if hasattr(jc, "clamp_counts")
+                         else 0, timings=timings)
+
+
+def _with_prefix(res: JobResult, prefix_length: int) -> JobResult:
+    from dataclasses import replace
+
+    return replace(res, prefix_length=prefix_length)

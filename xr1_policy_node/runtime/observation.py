@@ -1,0 +1,133 @@
+"""Observation assembly: latest frame per camera + latest joint state, with freshness rules.
+
+Staleness is judged by *receive* time on the node clock (robust to a sensor whose clock is
+offset); camera-to-state synchronisation is judged by the messages' own stamps. An observation
+is only formed when every source is fresh and in sync.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# Observation image keys of the model, in prompt order.
+CAMERA_KEYS = ("ego", "left_wrist", "right_wrist")
+JOINT_STATE_SOURCE = "joint_states"
+
+
+@dataclass(frozen=True)
+class FreshnessLimits:
+    camera_staleness_s: float
+    joint_state_staleness_s: float
+    camera_state_tolerance_s: float
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """One synchronised observation: what the policy sees and the state chunks refer to."""
+
+    images: dict[str, np.ndarray]  # key -> uint8 (H, W, 3)
+    q: np.ndarray  # joint positions in robot joint order (n,)
+    stamp: float  # joint state stamp [s]: the observation's time
+    image_stamps: dict[str, float]
+
+
+@dataclass
+class _Latest:
+    value: np.ndarray
+    stamp: float
+    received: float
+
+
+class ObservationBuffer:
+    """Holds the latest sample of every source; answers freshness and builds observations."""
+
+    def __init__(self, n_joints: int, image_shape: tuple[int, int], limits: FreshnessLimits,
+                 camera_keys: tuple[str, ...] = CAMERA_KEYS) -> None:
+        self._n = n_joints
+        self._shape = (image_shape[0], image_shape[1], 3)
+        self._limits = limits
+        self._keys = camera_keys
+        self._images: dict[str, _Latest] = {}
+        self._state: _Latest | None = None
+        # Rejected inputs by source: last reason (cleared when a good sample arrives).
+        self._rejected: dict[str, str] = {}
+        self.rejected_total = 0
+
+    @property
+    def camera_keys(self) -> tuple[str, ...]:
+        return self._keys
+
+    def put_image(self, key: str, image: np.ndarray, stamp: float, received: float) -> None:
+        """Store a camera frame; raises ValueError naming the problem (the frame is dropped)."""
+        if key not in self._keys:
+            raise ValueError(f"unknown camera {key!r}; expected one of {self._keys}")
+        if image.dtype != np.uint8 or image.shape != self._shape:
+            self.reject(key, f"bad_image:{key}")
+            raise ValueError(f"camera {key}: expected uint8 {self._shape}, got "
+                             f"{image.dtype} {image.shape}")
+        self._images[key] = _Latest(image, float(stamp), float(received))
+        self._rejected.pop(key, None)
+
+    def put_joint_state(self, q: np.ndarray, stamp: float, received: float) -> None:
+        """Store joint positions (robot joint order); raises ValueError if not finite / wrong size."""
+        q = np.asarray(q, dtype=np.float64)
+        if q.shape != (self._n,) or not np.all(np.isfinite(q)):
+            self.reject(JOINT_STATE_SOURCE, "bad_joint_state")
+            raise ValueError(f"joint state: expected {self._n} finite positions, got shape "
+                             f"{q.shape}")
+        self._state = _Latest(q, float(stamp), float(received))
+        self._rejected.pop(JOINT_STATE_SOURCE, None)
+
+    def reject(self, source: str, code: str) -> None:
+        """Record a malformed input (converted elsewhere) so it shows up in faults."""
+        self._rejected[source] = code
+        self.rejected_total += 1
+
+    def latest_q(self) -> np.ndarray | None:
+        return None if self._state is None else self._state.value
+
+    def state_fresh(self, now: float) -> bool:
+        s = self._state
+        return s is not None and 0.0 <= now - s.received <= self._limits.joint_state_staleness_s
+
+    def faults(self, now: float) -> list[str]:
+        """Machine-readable fault codes: stale:<source>, bad inputs, out of sync."""
+        out = []
+        if not self.state_fresh(now):
+            out.append(f"stale:{JOINT_STATE_SOURCE}")
+        for key in self._keys:
+            img = self._images.get(key)
+            if img is None or not 0.0 <= now - img.received <= self._limits.camera_staleness_s:
+                out.append(f"stale:{key}")
+        if not out and self._out_of_sync():
+            out.append("camera_state_out_of_sync")
+        out.extend(sorted(set(self._rejected.values())))
+        return out
+
+    def _out_of_sync(self) -> bool:
+        assert self._state is not None
+        tol = self._limits.camera_state_tolerance_s
+        return any(abs(self._images[k].stamp - self._state.stamp) > tol for k in self._keys)
+
+    def snapshot(self, now: float) -> Snapshot | None:
+        """The current observation, or None unless every source is fresh and in sync."""
+        if not self.state_fresh(now):
+            return None
+        for key in self._keys:
+            img = self._images.get(key)
+            if img is None or not 0.0 <= now - img.received <= self._limits.camera_staleness_s:
+                return None
+        if self._out_of_sync():
+            return None
+        assert self._state is not None
+        return Snapshot(images={k: self._images[k].value for k in self._keys},
+                        q=self._state.value.copy(), stamp=self._state.stamp,
+                        image_stamps={k: self._images[k].stamp for k in self._keys})
+
+    def clear(self) -> None:
+        """Forget everything (e.g. after the clock jumped back: a restarted simulator)."""
+        self._images.clear()
+        self._state = None
+        self._rejected.clear()
