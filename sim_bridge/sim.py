@@ -28,6 +28,8 @@ from sim_bridge.robot import BASE_JOINTS, RobotIndex, RobotSpec
 from sim_bridge.task import EpisodeSpec, Milestones, PickPlaceTask, sample_episode
 from sim_bridge.watchdog import Watchdog
 
+MAX_STAMP_AHEAD = 5.0  # s: a trajectory stamped further in the future is rejected
+
 
 @dataclass(frozen=True)
 class JointStateSample:
@@ -130,10 +132,30 @@ class SimCore:
             self.rejections.record(err)
             self.follower.hold()  # stop where the setpoint is: no half-valid motion
             return None
+        try:
+            self._check_timing(traj)
+        except CommandRejected as err:
+            self.rejections.record(err)
+            self.follower.hold()
+            return None
         self.follower.accept(traj, self.time)
         self.watchdog.arm_command(self.time, self.follower.end_time)
         self.accepted += 1
         return traj
+
+    def _check_timing(self, traj: Trajectory) -> None:
+        """A header stamp far from sim time is a sender on another clock (use_sim_time?)."""
+        if traj.start_time is None or traj.times.size == 0:
+            return
+        now = self.time
+        if traj.start_time > now + MAX_STAMP_AHEAD:
+            raise CommandRejected(
+                "bad_timing", f"trajectory starts at {traj.start_time:.3f} s, "
+                f"{traj.start_time - now:.1f} s after sim time {now:.3f} s (sender not on sim time?)")
+        if traj.start_time + traj.times[-1] < now:
+            raise CommandRejected(
+                "bad_timing", f"trajectory ended at {traj.start_time + traj.times[-1]:.3f} s, "
+                f"before sim time {now:.3f} s")
 
     def submit_twist(self, vx: float, vy: float, wz: float) -> Twist | None:
         """Validate a base-frame twist; a rejected one is counted and the base stops."""

@@ -1,0 +1,268 @@
+"""The ROS 2 wiring of the sim bridge: topics in and out around `SimCore`.
+
+Threads: the executor (subscriptions), the physics loop (steps the sim, publishes /clock and
+/joint_states, posts camera snapshots) and the render thread (draws and publishes images).
+The sim is touched only under `self._lock`; images never hold it, so rendering cannot stall
+physics. All stamps are sim time.
+
+Topics besides the robot's (docs: sim_bridge/README.md):
+  /sim/reset      std_msgs/String  in: "" or JSON {"seed": int, "target": "red"|"green"}
+  /sim/task       std_msgs/String  out, latched: the episode as JSON (instruction, target, ...)
+  /sim/success    std_msgs/Bool    out, latched: the detector's verdict, on every change
+  /sim/milestones std_msgs/String  out, latched: reached/grasped/lifted/placed JSON, on change
+  /sim/stats      std_msgs/String  out, 1 Hz: command counters, rejections, frame drops, RTF
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import threading
+import time
+import typing
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import Twist
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import Bool, String
+from trajectory_msgs.msg import JointTrajectory
+
+from sim_bridge.commands import TrajectoryPoint
+from sim_bridge.config import NODE_NAME, SimConfig
+from sim_bridge.pacing import Pacer
+from sim_bridge.render import RenderThread
+from sim_bridge.robot import CAMERAS
+from sim_bridge.sim import SimCore, Snapshot
+from xr1_msgs_py import (
+    CLOCK_QOS,
+    COMMAND_QOS,
+    INSTRUCTION_QOS,
+    SENSOR_QOS,
+    numpy_to_image,
+    numpy_to_joint_state,
+    sec_to_stamp,
+    stamp_to_sec,
+)
+
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def declare_config(node: Node, cfg: SimConfig) -> SimConfig:
+    """Declare every config field as a typed ROS parameter (overridable by --ros-args)."""
+    hints = typing.get_type_hints(SimConfig)
+    values = {}
+    for f in dataclasses.fields(SimConfig):
+        value = node.declare_parameter(f.name, getattr(cfg, f.name)).value
+        values[f.name] = float(value) if hints[f.name] is float else value
+    return SimConfig(**values)
+
+
+def trajectory_points(msg: JointTrajectory) -> list[TrajectoryPoint]:
+    return [
+        TrajectoryPoint(
+            list(p.positions), list(p.velocities), list(p.accelerations),
+            p.time_from_start.sec + p.time_from_start.nanosec * 1e-9,
+        )
+        for p in msg.points
+    ]
+
+
+class SimBridgeNode(Node):
+    def __init__(self, cfg: SimConfig) -> None:
+        super().__init__(NODE_NAME)
+        self.cfg = cfg = declare_config(self, cfg)
+        self.sim = SimCore(cfg)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._pending_reset: dict | None = None
+        self.pacer = Pacer(cfg.speed)
+        self._rejected_logged = 0
+
+        self.pub_clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.pub_js = self.create_publisher(JointState, cfg.joint_states_topic, SENSOR_QOS)
+        self.pub_task = self.create_publisher(String, cfg.task_topic, LATCHED_QOS)
+        self.pub_success = self.create_publisher(Bool, cfg.success_topic, LATCHED_QOS)
+        self.pub_milestones = self.create_publisher(String, cfg.milestones_topic, LATCHED_QOS)
+        self.pub_stats = self.create_publisher(String, cfg.stats_topic, 10)
+        self.pub_instruction = (
+            self.create_publisher(String, cfg.instruction_topic, INSTRUCTION_QOS)
+            if cfg.publish_instruction else None)
+        topics = {"ego": cfg.ego_camera_topic, "left_wrist": cfg.left_wrist_camera_topic,
+                  "right_wrist": cfg.right_wrist_camera_topic}
+        self.pub_images = {}
+        self.renderer: RenderThread | None = None
+        if cfg.cameras_enabled:
+            self.pub_images = {k: self.create_publisher(Image, t, SENSOR_QOS)
+                               for k, t in topics.items()}
+            self.renderer = RenderThread(
+                self.sim.model, cfg.camera_width, cfg.camera_height,
+                {k: cam for k, (cam, _) in CAMERAS.items()}, self._publish_images)
+            self.renderer.start()
+
+        self.create_subscription(JointTrajectory, cfg.trajectory_topic, self._on_trajectory,
+                                 COMMAND_QOS)
+        self.create_subscription(Twist, cfg.cmd_vel_topic, self._on_twist, COMMAND_QOS)
+        self.create_subscription(String, cfg.reset_topic, self._on_reset, 10)
+        self.create_timer(1.0, self._publish_stats)
+
+        self._last_milestones = ""
+        self._last_success: bool | None = None
+        self._publish_episode()
+        self._thread = threading.Thread(target=self._physics_loop, name="sim_physics",
+                                        daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f"sim bridge up: {len(self.sim.index.joint_order)} joints, speed {cfg.speed or 'max'}, "
+            f"cameras {'on' if cfg.cameras_enabled else 'off'}, episode 0: "
+            f"'{self.sim.spec.instruction if self.sim.spec else ''}'")
+
+    # --- commands in (executor thread) ---
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        stamp = stamp_to_sec(msg.header.stamp)
+        with self._lock:
+            before = self.sim.rejections.total
+            self.sim.submit_trajectory(list(msg.joint_names), trajectory_points(msg),
+                                       None if stamp == 0.0 else stamp)
+            rejected = self.sim.rejections.total > before
+        if rejected:
+            self._log_rejection("trajectory")
+
+    def _on_twist(self, msg: Twist) -> None:
+        with self._lock:
+            before = self.sim.rejections.total
+            self.sim.submit_twist(msg.linear.x, msg.linear.y, msg.angular.z)
+            rejected = self.sim.rejections.total > before
+        if rejected:
+            self._log_rejection("cmd_vel")
+
+    def _log_rejection(self, what: str) -> None:
+        self.get_logger().warning(
+            f"rejected {what} ({self.sim.rejections.total} so far): "
+            f"{self.sim.rejections.last_reason}; holding", throttle_duration_sec=1.0)
+
+    def _on_reset(self, msg: String) -> None:
+        try:
+            req = json.loads(msg.data) if msg.data.strip() else {}
+            if not isinstance(req, dict) or set(req) - {"seed", "target"}:
+                raise ValueError("expected {} or {\"seed\": int, \"target\": \"red\"|\"green\"}")
+            if "seed" in req and not isinstance(req["seed"], int):
+                raise ValueError("seed must be an integer")
+        except ValueError as err:
+            self.get_logger().error(f"bad /sim/reset request {msg.data!r}: {err}")
+            return
+        with self._lock:
+            self._pending_reset = req
+
+    # --- physics loop (own thread) ---
+    def _physics_loop(self) -> None:
+        try:
+            self._physics_steps()
+        except Exception as err:  # a publish after rclpy shut down ends the loop quietly
+            if self.context.ok():
+                self.get_logger().fatal(f"physics loop died: {err!r}")
+                raise
+
+    def _physics_steps(self) -> None:
+        cfg = self.cfg
+        js_period = 1.0 / cfg.joint_state_rate_hz
+        cam_period = 1.0 / cfg.camera_rate_hz
+        next_js = next_cam = self.sim.time
+        self.pacer.start(self.sim.time)
+        while not self._stop.is_set():
+            snap: Snapshot | None = None
+            js = None
+            with self._lock:
+                reset = self._pending_reset
+                self._pending_reset = None
+                if reset is not None:
+                    try:
+                        self.sim.reset(reset.get("seed"), reset.get("target"))
+                    except ValueError as err:
+                        self.get_logger().error(f"reset failed: {err}")
+                    next_js = next_cam = self.sim.time
+                    self.pacer.start(self.sim.time)
+                milestones = self.sim.step_control()
+                now = self.sim.time
+                if now + 1e-9 >= next_js:
+                    js = self.sim.joint_state()
+                    next_js += js_period * max(1, int((now - next_js) / js_period) + 1)
+                if self.renderer is not None and now + 1e-9 >= next_cam:
+                    snap = self.sim.snapshot()
+                    next_cam += cam_period * max(1, int((now - next_cam) / cam_period) + 1)
+                ms_json = milestones.to_json()
+                success = milestones.success
+            if reset is not None:
+                self._publish_episode()
+            self.pub_clock.publish(Clock(clock=sec_to_stamp(now)))
+            if js is not None:
+                self.pub_js.publish(numpy_to_joint_state(
+                    js.names, js.position, js.velocity, js.effort, stamp=js.stamp))
+            if snap is not None and self.renderer is not None:
+                self.renderer.post(snap)
+            if ms_json != self._last_milestones:
+                self._last_milestones = ms_json
+                self.pub_milestones.publish(String(data=ms_json))
+            if success != self._last_success:
+                self._last_success = success
+                self.pub_success.publish(Bool(data=success))
+            self.pacer.wait(now)
+
+    # --- out ---
+    def _publish_images(self, snap: Snapshot, images: dict[str, np.ndarray]) -> None:
+        if not self.context.ok():
+            return
+        for key, img in images.items():
+            frame_id = CAMERAS[key][1]
+            self.pub_images[key].publish(
+                numpy_to_image(img, "rgb8", stamp=snap.time, frame_id=frame_id))
+
+    def _publish_episode(self) -> None:
+        spec = self.sim.spec
+        if spec is None:
+            return
+        self.pub_task.publish(String(data=spec.to_json()))
+        if self.pub_instruction is not None:
+            self.pub_instruction.publish(String(data=spec.instruction))
+        self.get_logger().info(f"episode {spec.episode_id}: '{spec.instruction}'")
+
+    def _publish_stats(self) -> None:
+        with self._lock:
+            stats = self.sim.stats()
+        stats["real_time_factor"] = self.pacer.real_time_factor(stats["time"])
+        stats["pacer_overruns"] = self.pacer.overruns
+        if self.renderer is not None:
+            r = self.renderer
+            stats.update(frames=r.frames, frames_dropped=r.dropped,
+                         render_ms=1e3 * r.render_seconds / max(r.frames, 1))
+        self.pub_stats.publish(String(data=json.dumps(stats)))
+
+    def shutdown(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        if self.renderer is not None:
+            self.renderer.stop()
+
+
+def spin(cfg: SimConfig, args: list[str] | None = None) -> None:
+    """Init rclpy, run the bridge until Ctrl-C or shutdown, clean up."""
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimBridgeNode(cfg)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.shutdown()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+        time.sleep(0)  # let daemon threads see the stop flag
