@@ -5,7 +5,9 @@ the stamp is zero) from the current setpoint, and is interpolated point to point
 positions only, cubic Hermite with velocities, quintic with velocities and accelerations.
 Joints the trajectory does not name keep their setpoint. After the last point the setpoint
 holds it. Setpoints are clamped into the joint range, so interpolation overshoot never
-commands a joint outside its limits.
+commands a joint outside its limits, and rate-limited to the joint velocity limits, as a
+driver would: a jump (a far point given a short time) is executed at the limit speed instead
+of as a step the servo would overshoot past the joint's range.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ class TrajectoryFollower:
         initial: np.ndarray,
         lower: np.ndarray,
         upper: np.ndarray,
+        velocity: np.ndarray | None = None,
     ) -> None:
         self.joint_names = tuple(joint_names)
         self._index = {n: i for i, n in enumerate(self.joint_names)}
@@ -61,6 +64,10 @@ class TrajectoryFollower:
         self._upper = np.asarray(upper, dtype=float)
         self.setpoint = np.clip(np.asarray(initial, dtype=float), self._lower, self._upper)
         self.setpoint_velocity = np.zeros_like(self.setpoint)
+        self._vmax = (np.full(len(self.joint_names), np.inf) if velocity is None
+                      else np.asarray(velocity, dtype=float))
+        self._last_update: float | None = None
+        self.rate_limited = 0  # updates in which some joint hit its velocity limit
         self._traj: Trajectory | None = None
         self._cols: np.ndarray | None = None
         self._start = 0.0
@@ -110,16 +117,18 @@ class TrajectoryFollower:
 
     def update(self, now: float) -> np.ndarray:
         """Setpoints (all position joints) at sim time now."""
+        dt = 0.0 if self._last_update is None else max(0.0, now - self._last_update)
+        self._last_update = now
         if self._traj is None or self._cols is None:
             return self.setpoint
         s = now - self._start
         t, p = self._knot_t, self._knot_p
         if s < 0.0:  # stamped in the future: not started yet, keep the old setpoint
             return self.setpoint
-        if s >= t[-1]:
+        finished = s >= t[-1]
+        if finished:
             pos = p[-1]
             vel = self._knot_v[-1] if self._knot_v is not None else np.zeros(p.shape[1])
-            self._traj = None  # finished: hold the last point
         else:
             i = int(np.searchsorted(t, s, side="right")) - 1
             T, ds = t[i + 1] - t[i], s - t[i]
@@ -132,6 +141,16 @@ class TrajectoryFollower:
                 pos = p[i] + (p[i + 1] - p[i]) * (ds / T)
                 vel = (p[i + 1] - p[i]) / T
         cols = self._cols
-        self.setpoint[cols] = np.clip(pos, self._lower[cols], self._upper[cols])
+        pos = np.clip(pos, self._lower[cols], self._upper[cols])
+        step = self._vmax[cols] * dt if dt > 0 else np.full(len(cols), np.inf)
+        delta = pos - self.setpoint[cols]
+        limited = bool(np.any(np.abs(delta) > step + 1e-12))
+        if limited:
+            self.rate_limited += 1
+            pos = self.setpoint[cols] + np.clip(delta, -step, step)
+            vel = np.clip(delta / max(dt, 1e-9), -self._vmax[cols], self._vmax[cols])
+        elif finished:
+            self._traj = None  # reached the last point: hold it
+        self.setpoint[cols] = pos
         self.setpoint_velocity[cols] = vel
         return self.setpoint

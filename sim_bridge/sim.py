@@ -75,7 +75,9 @@ class SimCore:
         )
         self.substeps = max(1, round(1.0 / (cfg.control_rate_hz * cfg.physics_timestep)))
         self.control_dt = self.substeps * cfg.physics_timestep
-        self.follower = TrajectoryFollower(pos_names, np.zeros(len(pos_names)), lower, upper)
+        self.follower = TrajectoryFollower(
+            pos_names, np.zeros(len(pos_names)), lower, upper,
+            np.array([self.robot.velocity[n] for n in pos_names]))
         self.twist = Twist(0.0, 0.0, 0.0)
         self.watchdog = Watchdog(cfg.watchdog_timeout_ms / 1000.0)
         self.rejections = RejectionLog()
@@ -193,6 +195,13 @@ class SimCore:
             mujoco.mj_step(self.model, self.data)
         return self.task.update(self.data)
 
+    def run_for(self, seconds: float) -> Milestones:
+        """Step whole control periods for `seconds` of sim time (no new commands)."""
+        m = self.task.milestones
+        for _ in range(round(seconds / self.control_dt)):
+            m = self.step_control()
+        return m
+
     # --- state out ---
     def joint_positions(self) -> np.ndarray:
         return self.data.qpos[self.index.qpos_adr].copy()
@@ -219,6 +228,7 @@ class SimCore:
             "rejected": self.rejections.total,
             "rejected_by_reason": dict(self.rejections.counts),
             "last_rejection": self.rejections.last_reason,
+            "rate_limited_updates": self.follower.rate_limited,
             "watchdog_arm_trips": self.watchdog.arm_trips,
             "watchdog_base_trips": self.watchdog.base_trips,
         }
