@@ -54,7 +54,13 @@ def main(argv: list[str] | None = None) -> int:
                    help="robot.yaml for end-effector paths (default: the xr1 robot, if present)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_plot)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    ros_args: list[str] = []
+    if "--ros-args" in argv:  # from --ros-args on, the arguments are rclpy's (ros2 launch)
+        cut = argv.index("--ros-args")
+        argv, ros_args = argv[:cut], argv[cut:]
     args = parser.parse_args(argv)
+    args.ros_args = ros_args
     try:
         return args.func(args)
     except (FileNotFoundError, ValueError, OSError) as exc:

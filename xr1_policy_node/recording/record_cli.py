@@ -47,7 +47,8 @@ def _qos_dict(profile) -> dict:
 
 
 def run(topics: list[str], out: Path, duration_s: float, use_sim_time: bool,
-        all_topics: bool, queue_size: int, flush_interval_s: float, compression: str) -> int:
+        all_topics: bool, queue_size: int, flush_interval_s: float, compression: str,
+        ros_args: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.parameter import Parameter
@@ -62,7 +63,7 @@ def run(topics: list[str], out: Path, duration_s: float, use_sim_time: bool,
     except RecordingError as exc:
         print(f"record: {exc}", file=sys.stderr)
         return 2
-    rclpy.init()
+    rclpy.init(args=["xr1_recorder", *(ros_args or [])])
     node = rclpy.create_node("xr1_recorder", parameter_overrides=[
         Parameter("use_sim_time", Parameter.Type.BOOL, use_sim_time)])
     log = node.get_logger()
@@ -145,4 +146,5 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="write the open chunk at least this often, s (bounds crash loss)")
     p.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd")
     p.set_defaults(func=lambda a: run(a.topics, a.out, a.duration, a.use_sim_time, a.all,
-                                      a.queue_size, a.flush_interval, a.compression))
+                                      a.queue_size, a.flush_interval, a.compression,
+                                      a.ros_args))
