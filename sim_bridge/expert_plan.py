@@ -37,13 +37,13 @@ class ExpertParams:
     grasp_offset: float = -0.005  # m, EE below the cube centre (pads reach lower on the cube)
     lift_height: float = 0.15  # m above the grasp pose
     carry_clearance: float = 0.12  # m of EE above the bin rim while moving over it
-    release_height: float = 0.07  # m of EE above the bin floor at release
+    release_height: float = 0.045  # m of EE above the bin floor at release (cube ~2.5 cm up)
     retreat_height: float = 0.12  # m up after release
     speed: float = 0.15  # m/s cruise speed for free moves
     slow_speed: float = 0.08  # m/s for descents
     rot_speed: float = 1.0  # rad/s
     close_time: float = 0.8  # s
-    open_time: float = 0.6  # s
+    open_time: float = 0.8  # s (min-jerk peak 1.9x mean: stays under the 0.2 m/s finger limit)
     settle_time: float = 0.3  # s pause after the grasp closes
 
 

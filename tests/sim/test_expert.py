@@ -1,0 +1,51 @@
+"""The scripted expert, chunk -> ActionCodec decode -> IK -> JointTrajectory, on the sim core."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim_bridge.config import SimConfig
+from sim_bridge.expert import ScriptedExpert
+from sim_bridge.expert_ik import MujocoChunkIK
+from sim_bridge.expert_run import run_expert_episode
+from sim_bridge.sim import SimCore
+
+
+@pytest.fixture(scope="module")
+def setup():
+    sim = SimCore(SimConfig(cameras_enabled=False, seed=1234))
+    expert = ScriptedExpert(sim)
+    return sim, expert, MujocoChunkIK(sim, expert.codec)
+
+
+def test_expert_chunks_are_relative_to_the_reference_state(setup):
+    sim, expert, solver = setup
+    sim.reset()
+    expert.reset()
+    chunk = expert.chunk(30, 1 / 30)
+    assert chunk.actions.shape == (30, expert.codec.layout.dim)
+    np.testing.assert_array_equal(chunk.reference_q, sim.joint_positions())
+    # the first action is a small step from the reference, later ones move further away
+    pos = expert.codec.layout.find("ee_delta_pos", expert.arm).slice
+    steps = np.linalg.norm(chunk.actions[:, pos], axis=1)
+    assert steps[0] < 0.01 and steps[-1] > steps[0]
+    # decoding what was encoded gives back the plan's targets
+    targets = expert.codec.decode(chunk.actions, chunk.reference_q)
+    assert set(targets.ee) == {"left", "right"}
+
+
+def test_expert_succeeds_on_at_least_90_percent_of_20_seeded_episodes(setup):
+    sim, expert, solver = setup
+    results = []
+    for _ in range(20):
+        sim.reset()
+        results.append(run_expert_episode(sim, expert, solver))
+    wins = [r.success for r in results]
+    summary = [(r.episode_id, r.target, r.arm, r.success) for r in results]
+    assert sum(wins) >= 18, summary
+    assert {r.target for r in results} == {"red", "green"}
+    assert {r.arm for r in results} == {"left", "right"}
+    assert all(r.milestones.grasped and r.milestones.lifted for r in results if r.success)
+    assert sim.rejections.total == 0
+    assert solver.max_error < 1e-3
