@@ -343,6 +343,9 @@ def _with_node(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
+    from xr1_msgs_py.transport import configure_fastdds
+
+    configure_fastdds()
     rclpy.init(args=[sys.argv[0]])
     name = getattr(args, "node_name", None) or f"_xr1_topic_{args.verb}_{os.getpid()}"
     node = rclpy.create_node(name, start_parameter_services=False)

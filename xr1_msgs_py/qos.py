@@ -14,6 +14,10 @@ from rclpy.qos import (
 )
 
 from xr1_msgs_py import topics
+from xr1_msgs_py.transport import configure_fastdds
+
+# Before any rclpy.init() of this process: a shared-memory segment that fits images.
+configure_fastdds()
 
 
 def _profile(reliability: ReliabilityPolicy, depth: int) -> QoSProfile:
