@@ -83,7 +83,8 @@ def _qos_from_args(args: argparse.Namespace, default: Any) -> Any:
 
 
 def _qos_set(args: argparse.Namespace) -> bool:
-    return bool(args.qos_profile or args.qos_reliability or args.qos_durability)
+    return bool(args.qos_profile or args.qos_reliability or args.qos_durability
+                or args.qos_history or args.qos_depth is not None)
 
 
 def _adapted_qos(node: Any, topic: str) -> Any:
