@@ -170,12 +170,17 @@ def load_weights(ckpt: Path | str, model: XR1Model) -> None:
 
 def load_norm_stats(ckpt: Path | str, cfg: XR1Config) -> NormStats:
     path = Path(ckpt) / NORM_FILE
+    want = {"state_q01": (cfg.state_dim,), "state_q99": (cfg.state_dim,),
+            "action_mean": (cfg.chunk_size, cfg.action_dim), "action_std": (cfg.chunk_size, cfg.action_dim)}
     with _open(path) as f:
         keys = set(f.keys())
         arrays = {}
         for name in NormStats.TENSORS:
             if name not in keys:
                 raise CheckpointError(f"{path}: tensor {name} missing")
+            shape = tuple(f.get_slice(name).get_shape())
+            if shape != want[name]:
+                raise CheckpointError(f"{path}: tensor {name} has shape {shape}, the config needs {want[name]}")
             arrays[name] = f.get_tensor(name).float().numpy()
         extra = sorted(keys - set(NormStats.TENSORS))
         if extra:

@@ -219,8 +219,9 @@ class XR1Config:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str = "config") -> XR1Config:
-        d = dict(d)
         _check_keys(cls, d, source)
+        _check_types(cls, d, source)
+        d = dict(d)
         try:
             d["dit"] = _build(DiTConfig, d["dit"], f"{source}.dit")
             if "choice" in d:
@@ -232,11 +233,9 @@ class XR1Config:
                 )
             if "cameras" in d:
                 d["cameras"] = tuple(d["cameras"])
-            cfg = cls(**d)
+            return cls(**d)
         except (TypeError, KeyError) as e:
             raise ConfigError(f"{source}: {e}") from e
-        _check_types(cfg, source)
-        return cfg
 
 
 def _check_keys(cls: type, d: Any, source: str) -> None:
@@ -257,19 +256,18 @@ def _check_keys(cls: type, d: Any, source: str) -> None:
 
 def _build(cls: type, d: Any, source: str) -> Any:
     _check_keys(cls, d, source)
-    obj = cls(**d)
-    _check_types(obj, source)
-    return obj
+    _check_types(cls, d, source)
+    return cls(**d)
 
 
-def _check_types(obj: Any, source: str) -> None:
+def _check_types(cls: type, d: dict[str, Any], source: str) -> None:
     """Reject values whose JSON type does not match the field's annotation (int vs str etc.)."""
     simple = {"int": int, "float": (int, float), "str": str, "bool": bool}
-    for f in dataclasses.fields(obj):
+    for f in dataclasses.fields(cls):
         want = simple.get(str(f.type))
-        if want is None:
+        if want is None or f.name not in d:
             continue
-        v = getattr(obj, f.name)
+        v = d[f.name]
         bad = not isinstance(v, want) or (want is int and isinstance(v, bool))
         if isinstance(v, float) and not math.isfinite(v):
             bad = True

@@ -47,7 +47,8 @@ class Trainer:
         self.pre = preprocessor
         self.norm = norm
         self.cfg = model.cfg
-        self.opt = optimizer or torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
+        self.opt = optimizer or torch.optim.AdamW(
+            [p for p in model.parameters() if p.requires_grad], lr=lr, weight_decay=0.0)
         self.gen = torch.Generator(device=model.device).manual_seed(seed)
         self.max_grad_norm = max_grad_norm
 

@@ -1,0 +1,95 @@
+"""Euler integration, tau sampling and committed-prefix handling."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from xr1_policy_node.model.flow import euler_integrate, noisy_actions, sample_tau
+
+from .conftest import make_obs
+
+
+def test_euler_lands_on_the_point_mass_flow():
+    """The ideal field of a single data point a is (a - x) / (1 - tau); Euler is exact on it."""
+    a = torch.randn(2, 30, 19, dtype=torch.float64)
+    x0 = torch.randn(2, 30, 19, dtype=torch.float64)
+    for steps, dt in ((5, 0.2), (10, 0.1), (4, 0.25)):
+        field = lambda x, tau, i: (a - x) / (1 - tau[..., None].double())  # noqa: E731
+        out = euler_integrate(field, x0, steps, dt)
+        assert torch.allclose(out, a, atol=1e-12)
+
+
+def test_euler_is_the_left_riemann_sum():
+    c = torch.randn(1, 30, 19, dtype=torch.float64)
+    seen = []
+
+    def field(x, tau, i):
+        seen.append((i, tau[0, 0].item()))
+        return c * tau[..., None].double()
+
+    out = euler_integrate(field, torch.zeros_like(c), 5, 0.2)
+    # sum_i dt * c * tau_i with tau_i = 0, .2, .4, .6, .8 -> 0.4 c (not the integral 0.5 c)
+    assert torch.allclose(out, 0.4 * c, atol=1e-12)
+    assert [i for i, _ in seen] == [0, 1, 2, 3, 4]
+    assert np.allclose([t for _, t in seen], [0.0, 0.2, 0.4, 0.6, 0.8])
+
+
+def test_fixed_prefix_held_and_flagged_clean():
+    fixed = torch.randn(3, 4, 19)
+    taus = []
+
+    def field(x, tau, i):
+        taus.append(tau.clone())
+        return torch.ones_like(x) * 7.0
+
+    out = euler_integrate(field, torch.randn(3, 30, 19), 5, 0.2, fixed=fixed)
+    assert torch.equal(out[:, :4], fixed)
+    for i, tau in enumerate(taus):
+        assert torch.all(tau[:, :4] == 1.0)
+        assert torch.allclose(tau[:, 4:], torch.full_like(tau[:, 4:], 0.2 * i))
+
+
+def test_tau_distribution():
+    gen = torch.Generator().manual_seed(0)
+    tau = sample_tau(200_000, gen, alpha=1.5, scale=0.999)
+    assert tau.min() >= 0 and tau.max() <= 0.999
+    u = 1 - tau / 0.999
+    # Beta(1.5, 1): mean 0.6, CDF u^1.5 -> P(u <= 0.5) = 0.3536
+    assert abs(u.mean().item() - 0.6) < 0.005
+    assert abs((u <= 0.5).float().mean().item() - 0.5**1.5) < 0.005
+
+
+def test_noisy_actions_interpolates():
+    a, eps = torch.full((2, 3, 1), 2.0), torch.full((2, 3, 1), -1.0)
+    tau = torch.tensor([0.25, 1.0])
+    x = noisy_actions(a, eps, tau)
+    assert torch.allclose(x[0], torch.full((3, 1), 0.25 * 2 - 0.75))
+    assert torch.equal(x[1], a[1])
+    per_token = torch.tensor([[1.0, 0.0, 0.5]] * 2)
+    x = noisy_actions(a, eps, per_token)
+    assert torch.allclose(x[0, :, 0], torch.tensor([2.0, -1.0, 0.5]))
+
+
+@torch.no_grad()
+def test_model_sample_keeps_prefix(model, pre, cfg):
+    obs = make_obs(cfg, 4)
+    inputs = pre.batch([(obs.images, pre.instruction_ids("wave"))])
+    state = torch.from_numpy(obs.state)[None]
+    fixed = torch.randn(1, 5, cfg.action_dim)
+    noise = torch.randn(1, cfg.chunk_size, cfg.action_dim)
+    out, _ = model.sample(inputs, state, noise, fixed=fixed)
+    assert torch.equal(out[:, :5], fixed)
+    free, _ = model.sample(inputs, state, noise)
+    assert not torch.equal(out[:, 5:], free[:, 5:])  # the rest is conditioned on the prefix
+
+
+@torch.no_grad()
+def test_step_count_and_dt_configurable(model, pre, cfg):
+    obs = make_obs(cfg, 5)
+    inputs = pre.batch([(obs.images, pre.instruction_ids("wave"))])
+    state = torch.from_numpy(obs.state)[None]
+    noise = torch.randn(1, cfg.chunk_size, cfg.action_dim)
+    events = []
+    model.sample(inputs, state, noise, num_steps=10, dt=0.1, on_event=events.append)
+    assert events == ["vlm_prefix"] + [f"euler_step_{i}" for i in range(10)]
