@@ -70,8 +70,7 @@ class PolicyNode(Node):
             Parameter("use_sim_time", Parameter.Type.BOOL, cfg.use_sim_time)])
         from xr1_policy_node.kinematics import RobotDescription
 
-        self.cfg = cfg
-        _declare(self, cfg)
+        self.cfg = cfg = _declare(self, cfg)
         desc_path = resolve_path(cfg.robot_description)
         desc = RobotDescription.load(desc_path)
         self._names = tuple(desc.joint_order)
@@ -315,21 +314,17 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def _declare(node: Node, cfg: NodeConfig) -> None:
-    """Declare every config field as a typed, read-only ROS parameter (visible to tools)."""
-    try:
-        from xr1_msgs_py.params import declare_params
-    except ImportError:
-        declare_params = None
-    if declare_params is not None:
-        declare_params(node, cfg)
-        return
-    from dataclasses import fields
+def _declare(node: Node, cfg: NodeConfig) -> NodeConfig:
+    """Declare every config field as a typed ROS parameter; overrides given with --ros-args
+    (-p key:=value) win. use_sim_time is rclpy's own (declared by Node itself), so the fields
+    are declared here rather than through xr1_msgs_py.params.declare_params."""
+    import dataclasses
 
-    from rcl_interfaces.msg import ParameterDescriptor
-
-    for f in fields(cfg):
+    values = {}
+    for f in dataclasses.fields(cfg):
         if f.name == "use_sim_time":
             continue
-        node.declare_parameter(f.name, getattr(cfg, f.name),
-                               ParameterDescriptor(read_only=True))
+        default = getattr(cfg, f.name)
+        value = node.declare_parameter(f.name, default).value
+        values[f.name] = float(value) if isinstance(default, float) else value
+    return dataclasses.replace(cfg, **values)

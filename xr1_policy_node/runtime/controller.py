@@ -88,6 +88,7 @@ class Controller:
         self._next_request = 1
         self._inflight: tuple[int, int, float] | None = None  # (request, episode, image stamp)
         self._pending_chunk: ExternalChunk | None = None
+        self._external: ExternalChunk | None = None  # the chunk being solved (executor)
         self._last_chunk_id: int | None = None
         self.chunk_seq = 0
         self.chunks_received = 0
@@ -218,9 +219,9 @@ class Controller:
             self.motion.set_waypoint(wp)
         elif self.scheduler.frozen() and not was_frozen:
             self.motion.set_waypoint(self.scheduler.stop_waypoint())
+        if self.scheduler.remaining() == 0:
+            self.motion.stop_base()  # out of actions: the base must not keep driving
         out = self.motion.update()
-        if self.scheduler.chunk is None or self.scheduler.remaining() == 0:
-            out = out._replace(base_twist=np.zeros(3))
         cmd = self._emit(now, out, hold=False)
         if self._e2e_from is not None and wp is not None:
             self.lat_e2e.add(now - self._e2e_from)
@@ -293,11 +294,18 @@ class Controller:
         self._e2e_from = None
 
     # ------------------------------------------------------------------ inference
+    def prefix_budget(self) -> int:
+        """Trained prefix budget: the config's, capped by the checkpoint's own max_prefix."""
+        w = self.worker.worker
+        trained = w.info.get("max_prefix") if w is not None else None
+        return min(self.cfg.max_prefix_steps, trained or self.cfg.max_prefix_steps)
+
     def _prefix_steps(self, step_dt: float) -> int:
         est = self.lat_obs_chunk.recent_max(3)
+        budget = self.prefix_budget()
         if not math.isfinite(est):
-            return self.cfg.max_prefix_steps
-        return max(1, min(self.cfg.max_prefix_steps, math.ceil(est * self.scale / step_dt)))
+            return budget
+        return max(1, min(budget, math.ceil(est * self.scale / step_dt - 1e-6)))
 
     def _trigger(self, now: float) -> None:
         w = self.worker
@@ -381,7 +389,7 @@ class Controller:
 
     def _update_degradation(self, step_dt: float) -> None:
         est = self.lat_obs_chunk.recent_max(3)
-        budget = self.cfg.max_prefix_steps * step_dt
+        budget = self.prefix_budget() * step_dt
         self.latency_over_budget = math.isfinite(est) and est > budget
         if self.executor_only or not self.latency_over_budget:
             self.scale = 1.0

@@ -70,7 +70,9 @@ class JobRunner:
     """Owns the policy, codec and solver of one worker; every call returns a JobResult."""
 
     def __init__(self, spec: PolicySpec) -> None:
-        from xr1_policy_node.kinematics import ActionCodec, ChunkSolver, RobotDescription
+        from xr1_policy_node.kinematics import RobotDescription
+        from xr1_policy_node.kinematics.chunk_solver import ChunkSolver
+        from xr1_policy_node.kinematics.codec import ActionCodec
 
         self._spec = spec
         self.desc = RobotDescription.load(spec.robot_description)
@@ -78,8 +80,14 @@ class JobRunner:
         self._solver = ChunkSolver(self.desc)
         self._policy = None
         self.source = "solver"
+        # What the controller needs to know about the policy (horizon, trained prefix budget).
+        self.info: dict[str, int] = {}
         if spec.solve_only:
             return
+        # Imported here (at start-up, torch comes with it), not on the first inference.
+        from xr1_policy_node.model import Observation
+
+        self._observation_type = Observation
         if spec.scripted:
             from xr1_policy_node.runtime.scripted_policy import make_scripted_policy
 
@@ -90,9 +98,18 @@ class JobRunner:
 
             self._policy = Policy.from_checkpoint(spec.checkpoint)
             self.source = str(spec.checkpoint).rstrip("/").split("/")[-1] or "checkpoint"
+            pc = self._policy.cfg
+            if pc.action_dim != self.desc.action_layout.dim:
+                raise ValueError(f"checkpoint action_dim {pc.action_dim} != robot action layout "
+                                 f"dim {self.desc.action_layout.dim}")
+            state_dim = self._codec.state_dim
+            if pc.state_dim != state_dim:
+                raise ValueError(f"checkpoint state_dim {pc.state_dim} != robot state layout "
+                                 f"dim {state_dim} ({self.desc.yaml_path})")
+            self.info = {"horizon": int(pc.chunk_size), "max_prefix": int(pc.max_prefix)}
 
     def infer(self, req: InferRequest) -> JobResult:
-        from xr1_policy_node.model import Observation
+        Observation = self._observation_type  # noqa: N806
 
         assert self._policy is not None, "infer on a solve-only worker"
         t0 = time.perf_counter()
@@ -104,7 +121,10 @@ class JobRunner:
         t1 = time.perf_counter()
         try:
             out = self._policy.infer(obs, req.instruction, prefix=prefix)
-        except Exception as e:  # the model is untrusted here: report, never crash the worker
+        except Exception as e:
+            if type(e).__name__ == "NonFiniteActionError":
+                return JobResult(req.request_id, req.episode_id, req.stamp, error="model_nan",
+                                 detail=str(e))  # the model is untrusted here: report, never crash the worker
             return JobResult(req.request_id, req.episode_id, req.stamp, error="model_error",
                              detail=f"{type(e).__name__}: {e}")
         if self._spec.extra_delay_s > 0:
@@ -113,7 +133,7 @@ class JobRunner:
         actions = np.asarray(out.actions, dtype=np.float32)
         timings = {"preprocess": t1 - t0, "inference": t2 - t1,
                    **{f"model_{k}": float(v) for k, v in dict(out.timings).items()}}
-        if actions.ndim != 2 or actions.shape[1] != self.desc.action_dim:
+        if actions.ndim != 2 or actions.shape[1] != self.desc.action_layout.dim:
             return JobResult(req.request_id, req.episode_id, req.stamp, error="model_error",
                              detail=f"policy returned actions of shape {actions.shape}",
                              timings=timings)
@@ -142,6 +162,9 @@ class JobRunner:
         except Exception as e:  # a bad chunk must not kill the worker; the robot holds
             return JobResult(request_id, episode_id, stamp, error="ik_error",
                              detail=f"{type(e).__name__}: {e}", timings=timings)
+        if jc.fault:
+            return JobResult(request_id, episode_id, stamp, error="ik_error", detail=jc.fault,
+                             timings=timings)
         positions = np.asarray(jc.positions, dtype=np.float64)
         twist = np.asarray(jc.base_twist, dtype=np.float64)
         timings = {**timings, "ik": time.perf_counter() - t0}
@@ -151,8 +174,7 @@ class JobRunner:
         return JobResult(request_id, episode_id, stamp, actions=actions,
                          reference_q=np.asarray(reference_q, dtype=np.float64),
                          positions=positions, base_twist=twist,
-                         clamps=int(np.sum(jc.clamp_counts)) if hasattr(jc, "clamp_counts")
-                         else 0, timings=timings)
+                         clamps=int(sum(jc.clamps.values())), timings=timings)
 
 
 def _with_prefix(res: JobResult, prefix_length: int) -> JobResult:

@@ -24,20 +24,24 @@ class MotionOut(NamedTuple):
 
 class MotionStage:
     def __init__(self, desc, control_dt: float) -> None:
-        from xr1_policy_node.kinematics import SafetyGuard, Smoother
+        from xr1_policy_node.kinematics.safety import SafetyGuard
+        from xr1_policy_node.kinematics.smoother import BaseSmoother, Smoother
 
         self.desc = desc
         self.n_joints = desc.n
         self.action_dim = desc.action_layout.dim
         self._pidx = desc.indices(desc.position_joints)
         self._smoother = Smoother(desc, control_dt)
-        self._guard = SafetyGuard(desc)
+        self._guard = SafetyGuard(desc, control_dt)
+        self._base_factory = lambda: BaseSmoother(desc, control_dt)
+        self._base = self._base_factory()
         self._q: np.ndarray | None = None  # full joint-order template (base entries)
         self._pos: np.ndarray | None = None  # last commanded position-joint positions
         self._vel: np.ndarray | None = None
         self._twist = np.zeros(3)
         self._stopping = False
         self.clamps_total = 0
+        self.smoother_errors = 0  # waypoints ruckig refused (the motion braked instead)
 
     @property
     def seeded(self) -> bool:
@@ -49,7 +53,9 @@ class MotionStage:
         self._pos = self._q[self._pidx].copy()
         self._vel = np.zeros_like(self._pos)
         self._twist = np.zeros(3)
+        self._base = self._base_factory()
         self._smoother.reset(self._pos)
+        self._guard.reset(self._pos)
         self._stopping = False
 
     def warm_q(self) -> np.ndarray:
@@ -61,28 +67,45 @@ class MotionStage:
         self._stopping = False
         self._smoother.set_waypoint(wp.position[self._pidx], wp.velocity[self._pidx],
                                     wp.acceleration[self._pidx], wp.min_duration)
-        self._twist = np.asarray(wp.base_twist, dtype=np.float64)
+        self._base.set_twist(np.asarray(wp.base_twist, dtype=np.float64))
 
     def stop(self) -> None:
         """Come to a smooth stop where the motion takes us (ruckig, jerk-limited)."""
         if not self._stopping:
             self._smoother.hold()
+            self._base.hold()
             self._stopping = True
-        self._twist = np.zeros(3)
+
+    def stop_base(self) -> None:
+        self._base.hold()
 
     def freeze(self) -> None:
         """Stop now (e-stop): hold the last commanded position, zero velocity."""
         self._smoother.reset(self._pos)
+        self._guard.reset(self._pos)
         self._vel = np.zeros_like(self._pos)
+        self._base = self._base_factory()  # zero base velocity now, not ramped
         self._twist = np.zeros(3)
         self._stopping = True
 
     def at_rest(self) -> bool:
-        return self._vel is not None and float(np.max(np.abs(self._vel))) < AT_REST_VEL
+        return (self._vel is not None and float(np.max(np.abs(self._vel))) < AT_REST_VEL
+                and float(np.max(np.abs(self._twist))) < AT_REST_VEL)
 
     def update(self) -> MotionOut:
-        pos, vel, _ = self._smoother.update()
-        pos, vel, twist, clamps = self._guard.check(pos, vel, self._twist)
+        try:
+            pos, vel, _ = self._smoother.update()
+        except Exception:  # ruckig refused this target (RuckigError): brake instead
+            self.smoother_errors += 1
+            try:
+                self._smoother.hold()
+                pos, vel, _ = self._smoother.update()
+            except Exception:
+                self._smoother.reset(self._pos)  # cannot even brake: stay where we are
+                pos, vel = self._pos.copy(), np.zeros_like(self._pos)
+        twist, _ = self._base.update()
+        pos, vel, twist, clamps = self._guard.check(pos, vel, twist)
+        self._twist = twist
         self.clamps_total += clamps
         self._pos, self._vel = pos, vel
         return self._full(pos, vel, twist)

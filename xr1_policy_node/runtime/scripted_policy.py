@@ -59,7 +59,7 @@ class ScriptedPolicy:
 
 def make_scripted_policy(name: str, desc) -> ScriptedPolicy:
     kind, _, arg = name.partition(":")
-    d = int(desc.action_dim)
+    d = int(desc.action_layout.dim)
     if kind in ("wave", "still"):
         return ScriptedPolicy(d, mode=kind)
     if kind in ("nan_after", "raise_after"):

@@ -35,6 +35,7 @@ class _Base:
     state: str = STARTING
     error: str = ""  # why the worker FAILED / is DEAD
     source: str = ""
+    info: dict = {}  # noqa: RUF012 - replaced, never mutated: {"horizon", "max_prefix"}
     _busy_since: float | None = None
 
     @property
@@ -60,7 +61,7 @@ def _worker_main(conn, spec_json: str, shm_name: str, keys: list[str], shape: li
         except Exception as e:
             send_message(conn, {"kind": "load_error", "detail": f"{type(e).__name__}: {e}"})
             return
-        send_message(conn, {"kind": "ready", "source": runner.source})
+        send_message(conn, {"kind": "ready", "source": runner.source, "info": runner.info})
         while True:
             try:
                 header, arrays = recv_message(conn)
@@ -166,6 +167,7 @@ class ProcessWorker(_Base):
                 kind = header["kind"]
                 if kind == "ready":
                     self.state, self.source = READY, header["source"]
+                    self.info = header["info"]
                 elif kind == "load_error":
                     self.state, self.error = FAILED, header["detail"]
                 elif kind == "result":
@@ -218,7 +220,7 @@ class ThreadWorker(_Base):
         except Exception as e:
             self.state, self.error = FAILED, f"{type(e).__name__}: {e}"
             return
-        self.source, self.state = runner.source, READY
+        self.source, self.info, self.state = runner.source, runner.info, READY
         while (req := self._requests.get()) is not None:
             res = runner.infer(req) if isinstance(req, InferRequest) else runner.solve(req)
             self._results.put(res)

@@ -1,0 +1,169 @@
+"""Helpers of the node tests: real subprocesses (bridge, node) and an rclpy probe node."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+PY = sys.executable
+
+
+class Proc:
+    """A subprocess with output to a log file; stopped with SIGINT (then killed)."""
+
+    def __init__(self, name: str, args: list[str], log_dir: Path) -> None:
+        self.name = name
+        self.log_path = log_dir / f"{name}.log"
+        self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
+        self.p = subprocess.Popen(args, cwd=ROOT, stdout=self._log, stderr=subprocess.STDOUT,
+                                  env={**os.environ, "PYTHONUNBUFFERED": "1"})
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+    def alive(self) -> bool:
+        return self.p.poll() is None
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
+        if self.p.poll() is None:
+            self.p.send_signal(sig)
+            try:
+                self.p.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait(timeout=10)
+        self._log.close()
+        return self.p.returncode
+
+
+def bridge_args(*extra: str) -> list[str]:
+    return [PY, "-m", "sim_bridge", "--config", "config/sim.yaml", *extra]
+
+
+def node_args(*extra: str) -> list[str]:
+    return [PY, "-m", "xr1_policy_node", "--config", "config/node.yaml", *extra]
+
+
+def publish_cli(topic: str, type_: str, yaml_value: str, timeout: float = 60.0) -> None:
+    """`python -m xr1_msgs_py topic pub ... --once` (waits for a subscriber)."""
+    subprocess.run([PY, "-m", "xr1_msgs_py", "topic", "pub", topic, type_, yaml_value,
+                    "--once"], cwd=ROOT, check=True, timeout=timeout)
+
+
+def wait_until(pred, timeout: float, what: str, period: float = 0.05):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = pred()
+        if value:
+            return value
+        time.sleep(period)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+class Probe:
+    """An rclpy node in the test process recording what the policy node publishes."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from geometry_msgs.msg import Twist
+        from rclpy.executors import SingleThreadedExecutor
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Bool, String
+        from trajectory_msgs.msg import JointTrajectory
+        from xr1_msgs.msg import PolicyStatus
+
+        from xr1_msgs_py import qos, topics
+
+        self._ctx = rclpy.Context()
+        rclpy.init(context=self._ctx)
+        self.node = rclpy.create_node("xr1_node_test_probe", context=self._ctx)
+        self.lock = threading.Lock()
+        self.commands: deque = deque(maxlen=20000)  # (wall time, positions, velocities, names)
+        self.twists: deque = deque(maxlen=20000)
+        self.states: deque = deque(maxlen=20000)  # (wall time, names, positions)
+        self.status: deque = deque(maxlen=2000)
+        self.success = None
+        n = self.node
+        n.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY, self._on_traj,
+                              qos.COMMAND_QOS)
+        n.create_subscription(Twist, topics.CMD_VEL, self._on_twist, qos.COMMAND_QOS)
+        n.create_subscription(JointState, topics.JOINT_STATES, self._on_js, qos.SENSOR_QOS)
+        n.create_subscription(PolicyStatus, topics.STATUS, self._on_status, qos.STATUS_QOS)
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        n.create_subscription(Bool, "/sim/success", self._on_success, latched)
+        self.estop_pub = n.create_publisher(Bool, topics.ESTOP, qos.ESTOP_QOS)
+        self.instruction_pub = n.create_publisher(String, topics.INSTRUCTION, qos.INSTRUCTION_QOS)
+        self._exec = SingleThreadedExecutor(context=self._ctx)
+        self._exec.add_node(n)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self._ctx.ok():
+            try:
+                self._exec.spin_once(timeout_sec=0.05)
+            except Exception:  # context shut down under us at teardown
+                return
+
+    def _on_traj(self, m) -> None:
+        p = m.points[0]
+        with self.lock:
+            self.commands.append((time.monotonic(), np.array(p.positions),
+                                  np.array(p.velocities), tuple(m.joint_names)))
+
+    def _on_twist(self, m) -> None:
+        with self.lock:
+            self.twists.append((time.monotonic(), m.linear.x, m.linear.y, m.angular.z))
+
+    def _on_js(self, m) -> None:
+        with self.lock:
+            self.states.append((time.monotonic(), tuple(m.name), np.array(m.position)))
+
+    def _on_status(self, m) -> None:
+        with self.lock:
+            self.status.append((time.monotonic(), m))
+
+    def _on_success(self, m) -> None:
+        self.success = bool(m.data)
+
+    def last_status(self):
+        with self.lock:
+            return self.status[-1][1] if self.status else None
+
+    def commands_since(self, t: float) -> list:
+        with self.lock:
+            return [c for c in self.commands if c[0] >= t]
+
+    def wait_status(self, pred, timeout: float, what: str):
+        def check():
+            s = self.last_status()
+            return s if s is not None and pred(s) else None
+        return wait_until(check, timeout, what)
+
+    def publish_estop(self, on: bool) -> None:
+        from std_msgs.msg import Bool
+
+        self.estop_pub.publish(Bool(data=on))
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self._ctx.try_shutdown()
+        self._thread.join(timeout=5)
+
+
+def status_summary(s) -> str:
+    return json.dumps({"mode": s.mode_name, "faults": list(s.faults),
+                       "chunks": s.chunks_received, "cmds": s.commands_published})

@@ -1,0 +1,188 @@
+"""`python -m xr1_policy_node.demo`: the sim bridge and the policy node, end to end.
+
+Starts `python -m sim_bridge --config config/sim.yaml` and `python -m xr1_policy_node --config
+config/node.yaml --checkpoint DIR` as subprocesses (a tiny random checkpoint is made when none
+is given), sends the task's instruction with the `topic pub` CLI, runs for a bounded time,
+prints a summary (commands published, status, task success) and stops everything cleanly.
+A random checkpoint moves the robot but does not solve the task: success needs trained weights.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PY = sys.executable
+
+
+def _start(name: str, args: list[str], log_dir: Path) -> tuple[subprocess.Popen, Path]:
+    log = log_dir / f"{name}.log"
+    print(f"[demo] start {name}: {shlex.join(args)}  (log: {log})", flush=True)
+    f = open(log, "w")  # noqa: SIM115 - lives as long as the process
+    p = subprocess.Popen(args, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT,
+                         env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    return p, log
+
+
+def _stop(name: str, p: subprocess.Popen) -> int:
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+        try:
+            p.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            print(f"[demo] {name} did not stop on SIGINT; killing", flush=True)
+            p.kill()
+            p.wait(timeout=10)
+    return p.returncode
+
+
+class Monitor:
+    """Listens to /xr1/status, /sim/task, /sim/success and counts commands."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import Bool, String
+        from trajectory_msgs.msg import JointTrajectory
+        from xr1_msgs.msg import PolicyStatus
+
+        from xr1_msgs_py import qos, topics
+
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("xr1_demo_monitor", context=self.ctx)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.status = None
+        self.task: dict = {}
+        self.success = False
+        self.commands = 0
+        n = self.node
+        n.create_subscription(PolicyStatus, topics.STATUS, self._on_status, qos.STATUS_QOS)
+        n.create_subscription(String, "/sim/task", self._on_task, latched)
+        n.create_subscription(Bool, "/sim/success", self._on_success, latched)
+        n.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY, self._on_cmd,
+                              qos.COMMAND_QOS)
+        self.exe = SingleThreadedExecutor(context=self.ctx)
+        self.exe.add_node(n)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while self.ctx.ok():
+            try:
+                self.exe.spin_once(timeout_sec=0.1)
+            except Exception:  # shutting down
+                return
+
+    def _on_status(self, m) -> None:
+        self.status = m
+
+    def _on_task(self, m) -> None:
+        try:
+            self.task = json.loads(m.data)
+        except ValueError:
+            self.task = {}
+
+    def _on_success(self, m) -> None:
+        self.success = self.success or bool(m.data)
+
+    def _on_cmd(self, _m) -> None:
+        self.commands += 1
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.ctx.try_shutdown()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m xr1_policy_node.demo", description=__doc__)
+    ap.add_argument("--checkpoint", help="checkpoint dir (default: a tiny random one)")
+    ap.add_argument("--duration", type=float, default=30.0, help="wall seconds to run")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--instruction", help="default: the instruction of the sim's task")
+    ap.add_argument("--node-arg", action="append", default=[],
+                    help="extra argument for the node, e.g. --node-arg=--set --node-arg=worker=thread")
+    args = ap.parse_args(argv)
+    work = Path(tempfile.mkdtemp(prefix="xr1_demo_"))
+    ckpt = args.checkpoint
+    if not ckpt:
+        ckpt = str(work / "tiny_checkpoint")
+        cmd = [PY, "-m", "xr1_policy_node.model", "init", "--preset", "tiny", "--seed", "0",
+               "--out", ckpt]
+        print(f"[demo] no checkpoint given: {shlex.join(cmd)}", flush=True)
+        subprocess.run(cmd, cwd=ROOT, check=True, timeout=300)
+    monitor = Monitor()
+    bridge, bridge_log = _start("sim_bridge", [PY, "-m", "sim_bridge", "--config",
+                                               "config/sim.yaml", "--seed", str(args.seed)], work)
+    node, node_log = _start("xr1_policy_node", [PY, "-m", "xr1_policy_node", "--config",
+                                                "config/node.yaml", "--checkpoint", ckpt,
+                                                *args.node_arg], work)
+    rc = 0
+    try:
+        deadline = time.monotonic() + 120
+        while monitor.status is None or monitor.status.mode_name == "":
+            if time.monotonic() > deadline or bridge.poll() is not None or node.poll() is not None:
+                raise RuntimeError("bridge or node did not come up; see the logs")
+            time.sleep(0.2)
+        instruction = args.instruction or monitor.task.get(
+            "instruction", "pick up the red cube and put it in the bin")
+        pub = [PY, "-m", "xr1_msgs_py", "topic", "pub", "/instruction", "std_msgs/msg/String",
+               json.dumps({"data": instruction}), "--once"]
+        print(f"[demo] send: {shlex.join(pub)}", flush=True)
+        subprocess.run(pub, cwd=ROOT, check=True, timeout=60)
+        t0 = time.monotonic()
+        last = 0.0
+        while time.monotonic() - t0 < args.duration:
+            if bridge.poll() is not None or node.poll() is not None:
+                raise RuntimeError("a process exited early; see the logs")
+            if time.monotonic() - last > 5 and monitor.status is not None:
+                s = monitor.status
+                print(f"[demo] t={time.monotonic() - t0:5.1f}s mode={s.mode_name} "
+                      f"chunks={s.chunks_received} commands={s.commands_published} "
+                      f"inference p50={s.inference_latency_p50 * 1e3:.0f} ms "
+                      f"faults={list(s.faults)}", flush=True)
+                last = time.monotonic()
+            if monitor.success:
+                break
+            time.sleep(0.2)
+    except RuntimeError as e:
+        print(f"[demo] error: {e}", flush=True)
+        rc = 1
+    finally:
+        s = monitor.status
+        summary = {
+            "checkpoint": ckpt,
+            "commands_seen": monitor.commands,
+            "commands_published": s.commands_published if s else 0,
+            "chunks_received": s.chunks_received if s else 0,
+            "mode": s.mode_name if s else "",
+            "faults": list(s.faults) if s else [],
+            "inference_latency_p50_s": s.inference_latency_p50 if s else None,
+            "end_to_end_latency_p50_s": s.end_to_end_latency_p50 if s else None,
+            "task_success": monitor.success,
+            "logs": [str(bridge_log), str(node_log)],
+        }
+        node_rc = _stop("xr1_policy_node", node)
+        bridge_rc = _stop("sim_bridge", bridge)
+        monitor.close()
+        summary.update(node_exit=node_rc, bridge_exit=bridge_rc)
+        print("[demo] summary: " + json.dumps(summary, indent=1), flush=True)
+        if not summary["task_success"]:
+            print("[demo] (no task success: expected with random weights)", flush=True)
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())
