@@ -146,7 +146,7 @@ class ArmIK:
             n = float(np.max(np.abs(dq)))
             if n > MAX_STEP:
                 dq *= MAX_STEP / n
-            q = np.clip(q + dq, lo, hi)
+            q = np.minimum(np.maximum(q + dq, lo), hi)
             qr[ridx] = q
         _, q, ep, er = best
         ok = ep < sp.converged_pos and er < sp.converged_rot

@@ -6,8 +6,10 @@ minimum duration = the time until that waypoint, time synchronisation, velocity 
 jerk limits from robot.yaml. A new waypoint mid-motion starts from the current state, so the
 output stays continuous. BaseSmoother: the base twist through ruckig's velocity interface.
 
-Typical use at 100 Hz with 30 Hz chunk steps: whenever the next chunk step changes, call
-set_waypoint(q_i, v_i, a_i, t_i - now); call update() every tick.
+Typical use at 100 Hz with 30 Hz chunk steps: each tick, the next waypoint is the first chunk
+step at or after this tick's output time (now + control_dt); when it changes, call
+set_waypoint(q_i, v_i, a_i, t_i - now) (so min_duration >= control_dt), then update().
+A waypoint reached with velocity and no next one (an underrun) makes the smoother brake.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from ruckig import (
     OutputParameter,
     Result,
     Ruckig,
+    RuckigError,
     Synchronization,
 )
 
@@ -46,7 +49,7 @@ class Smoother:
         self.dt = float(control_dt)
         lim = desc.limits.select(self.joints)
         self.lower, self.upper = np.array(lim.lower), np.array(lim.upper)
-        self.vmax, self.amax = np.array(lim.vel), np.array(lim.acc)
+        self.vmax, self.amax, self.jmax = np.array(lim.vel), np.array(lim.acc), np.array(lim.jerk)
         n = self.n = len(self.joints)
         self._otg = Ruckig(n, self.dt)
         self._inp = InputParameter(n)
@@ -76,6 +79,7 @@ class Smoother:
         inp.target_acceleration = [0.0] * self.n
         inp.minimum_duration = None
         self._idle = True
+        self._fresh = self._arrived_moving = False
 
     def set_waypoint(self, pos: np.ndarray, vel: np.ndarray | None = None,
                      acc: np.ndarray | None = None, min_duration: float | None = None) -> None:
@@ -84,7 +88,11 @@ class Smoother:
         v = np.zeros(self.n) if vel is None else self._vector(vel, "vel")
         a = np.zeros(self.n) if acc is None else self._vector(acc, "acc")
         v = np.clip(v, -TARGET_MARGIN * self.vmax, TARGET_MARGIN * self.vmax)
-        a = np.clip(a, -TARGET_MARGIN * self.amax, TARGET_MARGIN * self.amax)
+        # ruckig needs a target state it can reach and leave within the limits:
+        # |a| <= amax and |v| + a^2 / (2 jmax) <= vmax
+        a_cap = np.sqrt(2.0 * self.jmax * np.maximum(self.vmax - np.abs(v), 0.0)) * TARGET_MARGIN
+        a_cap = np.minimum(a_cap, TARGET_MARGIN * self.amax)
+        a = np.clip(a, -a_cap, a_cap)
         # a target at a position limit must not keep moving out of it
         at_lo, at_hi = p <= self.lower, p >= self.upper
         v[(at_lo & (v < 0)) | (at_hi & (v > 0))] = 0.0
@@ -98,6 +106,7 @@ class Smoother:
             raise SmootherError(f"min_duration must be a finite time >= 0 s, got {min_duration}")
         inp.minimum_duration = None if not min_duration else float(min_duration)
         self._idle = False
+        self._fresh = True
 
     def hold(self) -> None:
         """Come to a smooth, jerk-limited stop from the current motion, then stay there."""
@@ -113,11 +122,15 @@ class Smoother:
         """Advance one control tick; returns (pos, vel, acc) copies, all finite."""
         if self._idle:
             return tuple(x.copy() for x in self._state)  # type: ignore[return-value]
-        res = self._otg.update(self._inp, self._out)
+        if self._arrived_moving and not self._fresh:
+            self.underruns += 1  # reached a moving waypoint and nothing followed: brake
+            self.hold()
+        self._fresh = self._arrived_moving = False
+        res = self._step()
         if res not in (Result.Working, Result.Finished):
             self.errors += 1
             self.hold()
-            res = self._otg.update(self._inp, self._out)
+            res = self._step()
             if res not in (Result.Working, Result.Finished):
                 p = self._state[0]  # cannot even brake: stop where we are
                 self.reset(p)
@@ -130,12 +143,17 @@ class Smoother:
             if self._inp.control_interface == ControlInterface.Velocity:
                 self.reset(state[0])  # braked to rest: hold position from here
             elif np.max(np.abs(state[1])) > REST_VEL:
-                self.underruns += 1  # reached a moving waypoint and nothing follows: brake
-                self.hold()
+                self._arrived_moving = True  # brake next tick unless a waypoint comes first
             else:
                 self._idle = True
         self._state = state
         return tuple(x.copy() for x in state)  # type: ignore[return-value]
+
+    def _step(self) -> Result:
+        try:
+            return self._otg.update(self._inp, self._out)
+        except RuckigError:  # invalid input: reported like an error result
+            return Result.ErrorInvalidInput
 
     @property
     def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -185,7 +203,10 @@ class BaseSmoother:
 
     def update(self) -> tuple[np.ndarray, np.ndarray]:
         """Advance one tick; returns (twist, twist rate)."""
-        res = self._otg.update(self._inp, self._out)
+        try:
+            res = self._otg.update(self._inp, self._out)
+        except RuckigError:
+            res = Result.ErrorInvalidInput
         if res not in (Result.Working, Result.Finished):
             self.errors += 1
             self._inp.current_velocity = [0.0] * 3
