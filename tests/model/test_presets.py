@@ -1,0 +1,107 @@
+"""Presets, parameter counts (meta device) and the `init` / `params` commands."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+import sys
+
+import pytest
+
+from xr1_policy_node.model import DEFAULT_ACTION_LAYOUT, ConfigError, LayoutEntry, get_preset
+from xr1_policy_node.model.config import XR1Config
+from xr1_policy_node.model.modeling import XR1Model
+
+
+def _run(*args: str, timeout: float = 180) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "xr1_policy_node.model", *args], capture_output=True,
+                          text=True, timeout=timeout, check=False)
+
+
+@pytest.fixture(scope="module")
+def counts():
+    proc = _run("params")
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def test_params_command_prints_every_preset(counts):
+    assert set(counts) == {"tiny", "xr1-2b", "xr1-5b", "xr1-10b"}
+    for c in counts.values():
+        assert c["total"] == c["vlm"] + c["dit"] + c["choice_head"]
+        assert c["vlm"] == c["vlm_vision"] + c["vlm_text"]
+
+
+def test_dit_sizes_match_the_paper(counts):
+    assert abs(counts["xr1-2b"]["dit"] / 470e6 - 1) < 0.01
+    assert abs(counts["xr1-5b"]["dit"] / 604e6 - 1) < 0.01
+    # 10B: the paper's ratios give 2.27 B, not the listed 1.5 B (see presets.xr1_10b).
+    assert abs(counts["xr1-10b"]["dit"] / 2.27e9 - 1) < 0.01
+
+
+def test_vlm_sizes_match_qwen3_vl(counts):
+    for name, want in (("xr1-2b", 2.1e9), ("xr1-5b", 4.4e9), ("xr1-10b", 8.8e9)):
+        assert abs(counts[name]["vlm"] / want - 1) < 0.02, (name, counts[name]["vlm"])
+
+
+@pytest.mark.parametrize("name", ["tiny", "xr1-2b", "xr1-5b", "xr1-10b"])
+def test_dit_shares_layers_heads_with_the_vlm(name):
+    import torch
+
+    cfg = get_preset(name)
+    with torch.device("meta"):
+        model = XR1Model(cfg)
+    text = model.model.config.text_config
+    dit = model.action_expert
+    assert len(dit.layers) == text.num_hidden_layers
+    layer = dit.layers[0]
+    assert layer.head_dim == text.head_dim and layer.kv_heads == text.num_key_value_heads
+    assert dit.hidden_size == cfg.dit.hidden_size
+    if name != "tiny":
+        assert text.head_dim == 128 and text.num_key_value_heads == 8
+
+
+def test_tiny_defaults():
+    cfg = get_preset("tiny")
+    assert (cfg.chunk_size, cfg.action_dim, cfg.state_dim) == (30, 19, 32)
+    assert cfg.action_layout == DEFAULT_ACTION_LAYOUT
+    assert (cfg.num_steps, cfg.step_dt) == (5, 0.2)
+    assert cfg.cameras == ("ego", "left_wrist", "right_wrist")
+    assert get_preset("xr1-5b").max_pixels == 160_000
+
+
+def test_init_command_is_deterministic(tmp_path):
+    for out in ("a", "b"):
+        proc = _run("init", "--preset", "tiny", "--seed", "5", "--out", str(tmp_path / out))
+        assert proc.returncode == 0, proc.stderr
+    for name in ("model.safetensors", "config.json", "norm_stats.safetensors"):
+        a, b = ((tmp_path / d / name).read_bytes() for d in "ab")
+        assert hashlib.sha256(a).digest() == hashlib.sha256(b).digest(), name
+    proc = _run("init", "--preset", "tiny", "--seed", "5", "--out", str(tmp_path / "a"))
+    assert proc.returncode == 2 and "not empty" in proc.stderr
+    proc = _run("init", "--preset", "nope", "--seed", "5", "--out", str(tmp_path / "c"))
+    assert proc.returncode != 0 and "nope" in proc.stderr
+
+
+def test_config_round_trip_and_validation():
+    cfg = get_preset("xr1-5b")
+    assert XR1Config.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+    layout = list(DEFAULT_ACTION_LAYOUT)
+    with pytest.raises(ConfigError, match="covered twice"):
+        cfg.replace(action_layout=(*layout, LayoutEntry("dup", 2, 4, "joint_delta")))
+    with pytest.raises(ConfigError, match=r"uncovered"):
+        cfg.replace(action_layout=tuple(layout[:-1]))
+    with pytest.raises(ConfigError, match="kind"):
+        LayoutEntry("x", 0, 1, "teleport")
+    with pytest.raises(ConfigError, match="beyond action_dim"):
+        cfg.replace(action_dim=18)
+    with pytest.raises(ConfigError, match="step_dt"):
+        cfg.replace(num_steps=6)
+    with pytest.raises(ConfigError, match="inference_head"):
+        cfg.replace(inference_head="beam")
+    with pytest.raises(ConfigError, match="camera"):
+        cfg.replace(cameras=("ego", "ceiling"))
+    # a layout with another D is fine when action_dim agrees (the checkpoint carries it)
+    wide = cfg.replace(action_dim=20, action_layout=(*layout, LayoutEntry("extra", 19, 20, "joint_abs")))
+    assert wide.action_loss_mask == [True] * 20

@@ -1,0 +1,97 @@
+"""train_step: loss composition, masks, and that a few hundred steps learn a conditioned task."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from xr1_policy_node.model import NormStats, Observation
+from xr1_policy_node.model.prompt import Preprocessor
+from xr1_policy_node.model.train import NTPBatch, TrainBatch, Trainer
+
+from .conftest import make_model
+
+COLOURS = [(220, 30, 30), (30, 30, 220)]
+INSTRUCTIONS = ["move the arm left", "move the arm right"]
+
+
+@pytest.fixture(scope="module")
+def small_cfg(cfg):
+    return cfg.replace(cameras=("ego",), max_pixels=64 * 64)  # 4 image tokens
+
+
+def _targets(cfg) -> np.ndarray:
+    t = np.linspace(0, 1, cfg.chunk_size)[:, None]
+    d = np.arange(cfg.action_dim)[None] * 0.3
+    return np.stack([np.sin(np.pi * (k + 1) * t + d) * (1 if k % 2 == 0 else -1)
+                     for k in range(4)]).astype(np.float32)
+
+
+def _sample(cfg, rng, k):
+    """Condition k = (colour of the image, instruction) -> its own chunk."""
+    colour, instr = k // 2, k % 2
+    img = np.zeros((64, 64, 3), np.int64) + np.array(COLOURS[colour])
+    img = np.clip(img + rng.integers(-20, 20, img.shape), 0, 255).astype(np.uint8)
+    return Observation({"ego": img}, rng.uniform(-1, 1, cfg.state_dim).astype(np.float32)), INSTRUCTIONS[instr]
+
+
+def _batch(cfg, rng, targets, b=8, **kw) -> TrainBatch:
+    ks = rng.integers(0, 4, b)
+    samples = [_sample(cfg, rng, k) for k in ks]
+    return TrainBatch([s[0] for s in samples], [s[1] for s in samples], targets[ks], **kw)
+
+
+def test_loss_terms_and_ntp_weight(small_cfg, tokenizer):
+    model = make_model(small_cfg, seed=0)
+    norm = NormStats.identity(small_cfg.state_dim, small_cfg.chunk_size, small_cfg.action_dim)
+    trainer = Trainer(model, Preprocessor(small_cfg, tokenizer), norm, seed=0)
+    rng = np.random.default_rng(0)
+    ids = torch.tensor([tokenizer("pick up the cup")["input_ids"]])
+    batch = _batch(small_cfg, rng, _targets(small_cfg), b=2, ntp=NTPBatch(ids, ids.clone()))
+    with torch.no_grad():
+        losses = trainer.losses(batch)
+    total = losses["flow"] + losses["wta"] + losses["score"] + 0.1 * losses["ntp"]
+    assert math.isclose(losses["total"].item(), total.item(), rel_tol=1e-6)
+    assert losses["ntp"].item() > 5  # untrained LM over a 151k vocabulary: about ln(151936)=11.9
+    # every action dimension masked: the action terms vanish, nothing is NaN
+    batch.action_mask = np.zeros((2, small_cfg.action_dim), bool)
+    batch.ntp = None
+    with torch.no_grad():
+        losses = trainer.losses(batch)
+    assert losses["flow"].item() == 0.0 and losses["wta"].item() == 0.0
+    with pytest.raises(ValueError, match="actions must be"):
+        trainer.losses(TrainBatch(batch.observations, batch.instructions, batch.actions[:, :5]))
+
+
+def test_train_steps_learn_an_image_and_instruction_conditioned_task(small_cfg, tokenizer):
+    torch.manual_seed(0)
+    model = make_model(small_cfg, seed=0, scramble=False)  # a fresh adaLN-Zero init
+    model.model.language_model.embed_tokens.requires_grad_(False)  # 9.7 M rows: keeps the test fast
+    norm = NormStats.identity(small_cfg.state_dim, small_cfg.chunk_size, small_cfg.action_dim)
+    pre = Preprocessor(small_cfg, tokenizer)
+    trainer = Trainer(model, pre, norm, lr=1e-3, seed=0)
+    rng = np.random.default_rng(0)
+    targets = _targets(small_cfg)
+    hist = [trainer.train_step(_batch(small_cfg, rng, targets)) for _ in range(300)]
+    flow = [h["flow"] for h in hist]
+    first, last = np.mean(flow[:20]), np.mean(flow[-20:])
+    assert last < 0.3 * first, (first, last)
+    assert np.mean([h["wta"] for h in hist[-20:]]) < 0.5 * np.mean([h["wta"] for h in hist[:20]])
+
+    # Sampling (5 Euler steps) gives each condition its own chunk, not the others'.
+    model.eval()
+    errors = np.zeros((4, 4))
+    with torch.no_grad():
+        for k in range(4):
+            obs, instr = _sample(small_cfg, rng, k)
+            inputs = pre.batch([(obs.images, pre.instruction_ids(instr))])
+            noise = torch.randn((1, small_cfg.chunk_size, small_cfg.action_dim),
+                                generator=torch.Generator().manual_seed(k))
+            out, _ = model.sample(inputs, torch.from_numpy(obs.state)[None], noise)
+            errors[k] = np.abs(out[0].numpy()[None] - targets).mean(axis=(1, 2))
+    for k in range(4):
+        others = np.delete(errors[k], k)
+        assert errors[k, k] < 0.5 * others.min(), np.round(errors, 3)
