@@ -25,7 +25,7 @@ def _start(procs, probe, *node_extra, bridge_extra=()):
 
 
 def _instruct(probe, text="pick up the red cube"):
-    publish_cli("/instruction", "std_msgs/msg/String", "{data: '%s'}" % text)
+    publish_cli("/instruction", "std_msgs/msg/String", f"{{data: '{text}'}}")
     probe.wait_status(lambda s: s.chunks_received >= 2 and s.mode_name in ("RUNNING",
                       "DEGRADED"), 120, "chunks executed")
 

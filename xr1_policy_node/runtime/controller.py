@@ -89,6 +89,7 @@ class Controller:
         self._inflight: tuple[int, int, float] | None = None  # (request, episode, image stamp)
         self._pending_chunk: ExternalChunk | None = None
         self._external: ExternalChunk | None = None  # the chunk being solved (executor)
+        self._worker_generation = supervisor.generation
         self._last_chunk_id: int | None = None
         self.chunk_seq = 0
         self.chunks_received = 0
@@ -190,6 +191,11 @@ class Controller:
         self.scheduler.tick(now)
         self._handle(self.worker.poll(), now)
         self._update_worker_fault()
+        if self.worker.generation != self._worker_generation:
+            # The worker died or hung with our request: it will never answer.
+            self._worker_generation = self.worker.generation
+            self._inflight = None
+            self.scheduler.freeze_at = None
 
         if not self.buffer.state_fresh(now):
             self._resync = True

@@ -19,6 +19,7 @@ class WorkerSupervisor:
         self._start_timeout = start_timeout_s
         self._backoff = restart_backoff_s
         self.restarts = 0
+        self.generation = 0  # bumped whenever a worker is discarded: its requests are lost
         self.fault = ""  # "", "worker_dead", "inference_timeout", "checkpoint_load_failed", ...
         self.detail = ""
         self._dead_since: float | None = None
@@ -69,6 +70,7 @@ class WorkerSupervisor:
         except Exception:  # closing a broken worker must not take the node down
             pass
         self.worker = None
+        self.generation += 1
         self._dead_since = time.monotonic()
 
     def _restart(self) -> None:

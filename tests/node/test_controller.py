@@ -1,0 +1,256 @@
+"""Controller (no ROS): a scripted policy in a real worker, real kinematics, a perfect robot.
+
+The loop runs in real time at 100 Hz (the worker is asynchronous), feeding back each command
+as the next joint state, as a position-controlled robot would.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+import pytest
+
+from xr1_policy_node.kinematics import RobotDescription
+from xr1_policy_node.kinematics.names import ROBOT_YAML
+from xr1_policy_node.runtime.config import NodeConfig
+from xr1_policy_node.runtime.controller import Controller
+from xr1_policy_node.runtime.jobs import PolicySpec
+from xr1_policy_node.runtime.modes import Mode
+from xr1_policy_node.runtime.motion import MotionStage
+from xr1_policy_node.runtime.observation import CAMERA_KEYS
+from xr1_policy_node.runtime.supervisor import WorkerSupervisor
+from xr1_policy_node.runtime.worker import ProcessWorker, ThreadWorker
+
+DESC = RobotDescription.load(ROBOT_YAML)
+LIM = DESC.limits.select(list(DESC.position_joints))
+PIDX = DESC.indices(DESC.position_joints)
+IMG = np.zeros((32, 32, 3), np.uint8)
+
+
+class Rig:
+    """Controller + worker + a robot that reaches every command exactly."""
+
+    def __init__(self, scripted="wave", worker="thread", **cfg_changes) -> None:
+        self.cfg = NodeConfig(scripted_policy=scripted, image_width=32, image_height=32,
+                              worker=worker, **cfg_changes)
+        spec = PolicySpec(robot_description=str(ROBOT_YAML), scripted=scripted,
+                          extra_delay_s=self.cfg.inference_extra_delay_s)
+        factory = ((lambda: ThreadWorker(spec)) if worker == "thread" else
+                   (lambda: ProcessWorker(spec, CAMERA_KEYS, (32, 32))))
+        self.sup = WorkerSupervisor(factory, self.cfg.inference_timeout_s, 120.0)
+        self.ctl = Controller(self.cfg, MotionStage(DESC, self.cfg.control_dt), self.sup)
+        self.q = DESC.home.copy()
+        self.t0 = time.perf_counter()
+        self.cameras = set(CAMERA_KEYS)
+        self.log: list = []  # (t, command)
+        self.tick_count = 0
+        deadline = time.monotonic() + 120
+        while not self.sup.ready:
+            assert time.monotonic() < deadline, f"worker not ready: {self.sup.fault}"
+            self.sup.poll()
+            time.sleep(0.05)
+
+    def now(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def run(self, seconds: float, until=None) -> None:
+        end = self.now() + seconds
+        while self.now() < end:
+            t = self.now()
+            self.ctl.on_joint_state(self.q, t, t)
+            if self.tick_count % 3 == 0:
+                for k in self.cameras:
+                    self.ctl.on_image(k, IMG, t, t)
+            cmd = self.ctl.tick(t)
+            self.tick_count += 1
+            if cmd is not None:
+                self.q = cmd.positions.copy()
+                self.log.append((t, cmd))
+            if until is not None and until(self):
+                return
+            time.sleep(max(0.0, self.cfg.control_dt - (self.now() - t)))
+
+    def mode(self) -> Mode:
+        return self.ctl.mode(self.now())
+
+    def close(self) -> None:
+        self.sup.close()
+
+
+@pytest.fixture
+def rig_factory():
+    rigs = []
+
+    def make(**kw) -> Rig:
+        r = Rig(**kw)
+        rigs.append(r)
+        return r
+
+    yield make
+    for r in rigs:
+        r.close()
+
+
+def _check_continuous(log, dt=0.01):
+    pos = np.array([c.positions[PIDX] for _, c in log])
+    vel = np.array([c.velocities[PIDX] for _, c in log])
+    assert np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))
+    assert np.all(np.abs(vel) <= LIM.vel * 1.001)
+    # One control tick apart: position steps within the velocity limit, velocity steps
+    # within the acceleration limit (ruckig's), at every splice.
+    assert np.all(np.abs(np.diff(pos, axis=0)) <= LIM.vel * dt * 1.05 + 1e-9)
+    assert np.all(np.abs(np.diff(vel, axis=0)) <= LIM.acc * dt * 1.05 + 1e-9)
+
+
+def test_waits_for_instruction_then_runs_chunks_continuously(rig_factory):
+    rig = rig_factory()
+    rig.run(0.3)
+    assert rig.mode() == Mode.IDLE and rig.ctl.status(rig.now()).chunks_received == 0
+    assert rig.ctl.on_instruction(b"wave the waist", rig.now()).startswith("episode 1")
+    rig.run(4.0)
+    s = rig.ctl.status(rig.now())
+    assert s.mode == Mode.RUNNING and s.chunks_received >= 4, s
+    assert s.faults == ()
+    moved = np.ptp([c.positions[DESC.index("waist_yaw")] for _, c in rig.log])
+    assert moved > 0.05
+    _check_continuous(rig.log)
+
+
+def test_late_chunks_splice_continuously_and_degrade(rig_factory):
+    # 0.35 s per inference: beyond the 6-step (0.2 s) prefix budget.
+    rig = rig_factory(inference_extra_delay_s=0.35)
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(6.0)
+    s = rig.ctl.status(rig.now())
+    assert "latency_over_budget" in s.faults
+    assert s.mode == Mode.DEGRADED and 0.3 <= s.chunk_clock_scale < 1.0
+    assert s.chunks_received >= 4 and s.actions_dropped > 0
+    _check_continuous(rig.log)
+
+
+def test_hold_policy_stops_at_end_of_committed_prefix(rig_factory):
+    rig = rig_factory(inference_extra_delay_s=0.35, degrade_policy="hold")
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(5.0)
+    s = rig.ctl.status(rig.now())
+    assert s.mode in (Mode.DEGRADED, Mode.RUNNING) and s.chunk_clock_scale == 1.0
+    assert "latency_over_budget" in s.faults
+    _check_continuous(rig.log)
+
+
+def test_estop_stops_within_one_tick_and_latches(rig_factory):
+    rig = rig_factory()
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(3.0)
+    cmd = rig.ctl.on_estop(True, rig.now())
+    assert cmd is not None and cmd.hold
+    assert np.all(cmd.velocities == 0) and np.all(cmd.base_twist == 0)
+    n = len(rig.log)
+    rig.run(1.0)
+    after = rig.log[n:]
+    assert after and all(np.array_equal(c.positions, cmd.positions) for _, c in after)
+    assert rig.mode() == Mode.ESTOP and "estop" in rig.ctl.faults(rig.now())
+    rig.ctl.on_estop(True, rig.now())  # repeated: still latched, same hold
+    rig.ctl.on_estop(False, rig.now())
+    rig.run(3.0, until=lambda r: r.mode() == Mode.RUNNING)
+    assert rig.mode() == Mode.RUNNING
+
+
+def test_camera_drop_holds_within_staleness_and_recovers(rig_factory):
+    rig = rig_factory()
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(3.0)
+    t_drop = rig.now()
+    rig.cameras.discard("ego")
+    rig.run(2.0, until=lambda r: r.mode() == Mode.HOLDING)
+    assert rig.mode() == Mode.HOLDING
+    assert rig.now() - t_drop <= rig.cfg.camera_staleness_s + 0.2
+    assert "stale:ego" in rig.ctl.faults(rig.now())
+    rig.run(1.5)
+    last = rig.log[-20:]
+    assert all(np.all(c.base_twist == 0) and c.hold for _, c in last)
+    assert np.abs(last[-1][1].velocities).max() < 1e-3  # came to rest
+    rig.cameras.add("ego")
+    rig.run(3.0, until=lambda r: r.mode() == Mode.RUNNING)
+    assert rig.mode() == Mode.RUNNING
+
+
+def test_nan_from_policy_holds_with_fault(rig_factory):
+    rig = rig_factory(scripted="nan_after:3")
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(5.0, until=lambda r: r.mode() == Mode.HOLDING)
+    assert rig.mode() == Mode.HOLDING
+    assert "model_nan" in rig.ctl.faults(rig.now())
+    rig.run(1.0)
+    assert all(np.all(np.isfinite(c.positions)) for _, c in rig.log)
+    _check_continuous(rig.log)
+
+
+def test_policy_exception_holds_with_fault(rig_factory):
+    rig = rig_factory(scripted="raise_after:1")
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(3.0, until=lambda r: "model_error" in r.ctl.faults(r.now()))
+    assert rig.mode() == Mode.HOLDING
+    assert "scripted failure" in rig.ctl.status(rig.now()).fault_details["model_error"]
+
+
+def test_new_instruction_new_episode_after_smooth_stop(rig_factory):
+    rig = rig_factory()
+    rig.ctl.on_instruction(b"first", rig.now())
+    rig.run(3.0)
+    rig.ctl.on_instruction(b"second", rig.now())
+    s = rig.ctl.status(rig.now())
+    assert s.episode_id == 2 and s.instruction == "second" and s.chunk_id == 0
+    rig.run(3.0, until=lambda r: r.mode() == Mode.RUNNING)
+    assert rig.mode() == Mode.RUNNING
+    _check_continuous(rig.log)
+
+
+def test_empty_instruction_pauses_and_bad_ones_are_rejected(rig_factory):
+    rig = rig_factory()
+    rig.ctl.on_instruction(b"go", rig.now())
+    rig.run(2.0)
+    assert "rejected" in rig.ctl.on_instruction(b"x" * 100_000, rig.now())
+    assert "rejected" in rig.ctl.on_instruction(b"\xff\xfe", rig.now())
+    faults = rig.ctl.faults(rig.now())
+    assert "instruction_too_long" in faults and "instruction_bad_utf8" in faults
+    assert rig.ctl.status(rig.now()).episode_id == 1  # the episode went on
+    rig.ctl.on_instruction(b"", rig.now())
+    rig.run(1.5)
+    assert rig.mode() == Mode.IDLE
+    assert np.abs(rig.log[-1][1].velocities).max() < 1e-3
+    _check_continuous(rig.log)
+
+
+def test_dry_run_computes_but_counts_nothing_published(rig_factory):
+    rig = rig_factory(dry_run=True)
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(2.0)
+    s = rig.ctl.status(rig.now())
+    assert s.dry_run and s.commands_published == 0 and s.chunks_received >= 2
+    assert len(rig.log) > 100  # commands are still computed (the node does not send them)
+
+
+def test_process_worker_survives_a_killed_child(rig_factory):
+    rig = rig_factory(worker="process")
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(2.0)
+    assert rig.mode() == Mode.RUNNING
+    os.kill(rig.sup.worker.pid, 9)
+    rig.run(3.0, until=lambda r: r.mode() == Mode.HOLDING)
+    assert "worker_dead" in rig.ctl.faults(rig.now())
+    rig.run(60.0, until=lambda r: r.mode() == Mode.RUNNING)
+    assert rig.mode() == Mode.RUNNING and rig.sup.restarts == 1
+    _check_continuous(rig.log)
+
+
+def test_bad_joint_state_and_images_are_faults_not_crashes(rig_factory):
+    rig = rig_factory()
+    rig.run(0.2)
+    t = rig.now()
+    rig.ctl.on_joint_state(np.full(DESC.n, np.nan), t, t)
+    rig.ctl.on_image("ego", np.zeros((10, 10, 3), np.uint8), t, t)
+    f = rig.ctl.faults(t)
+    assert "bad_joint_state" in f and "bad_image:ego" in f
