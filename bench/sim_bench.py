@@ -1,0 +1,83 @@
+"""Sim bridge benchmark: real-time factor of physics alone and with three cameras, render times.
+
+RTF = sim seconds per wall second, stepping as fast as possible (no pacing). "with cameras"
+renders all three cameras at the given rate (sim time) in the same loop, so every frame is
+drawn: the speed the bridge can sustain without dropping frames on one core. Render time is
+per frame of one camera and per set of three cameras.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from sim_bridge.config import SimConfig  # noqa: E402
+from sim_bridge.render import CameraRenderer  # noqa: E402
+from sim_bridge.robot import CAMERAS  # noqa: E402
+from sim_bridge.sim import SimCore  # noqa: E402
+
+CAMS = {k: cam for k, (cam, _) in CAMERAS.items()}
+
+
+def _rtf(sim: SimCore, seconds: float, renderer: CameraRenderer | None, rate: float) -> float:
+    sim.reset()
+    period = 1.0 / rate if rate else 0.0
+    next_frame = sim.time
+    t0 = time.perf_counter()
+    steps = round(seconds / sim.control_dt)
+    for _ in range(steps):
+        sim.step_control()
+        if renderer is not None and sim.time + 1e-9 >= next_frame:
+            renderer.render(sim.snapshot())
+            next_frame += period
+    return steps * sim.control_dt / (time.perf_counter() - t0)
+
+
+def _render_ms(sim: SimCore, width: int, height: int, frames: int) -> tuple[float, float]:
+    """(ms per single-camera frame, ms per three-camera set)."""
+    renderer = CameraRenderer(sim.model, width, height, CAMS)
+    snap = sim.snapshot()
+    renderer.render(snap)  # warm up (GL buffers)
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        renderer.render(snap)
+    per_set = (time.perf_counter() - t0) / frames * 1e3
+    renderer.close()
+    return per_set / 3, per_set
+
+
+def run() -> dict:
+    sim = SimCore(SimConfig(cameras_enabled=False))
+    res: dict[str, object] = {"machine": platform.machine(), "mujoco_gl": os.environ["MUJOCO_GL"],
+                              "physics_timestep_s": sim.cfg.physics_timestep,
+                              "control_rate_hz": sim.cfg.control_rate_hz}
+    res["rtf_physics_only"] = _rtf(sim, 20.0, None, 0)
+    renderer = CameraRenderer(sim.model, 224, 224, CAMS)
+    for rate in (15, 30):
+        res[f"rtf_3cams_224_{rate}hz"] = _rtf(sim, 6.0, renderer, rate)
+    renderer.close()
+    for w, h in ((224, 224), (640, 480)):
+        one, three = _render_ms(sim, w, h, 30)
+        res[f"render_ms_per_frame_{w}x{h}"] = one
+        res[f"render_ms_3cams_{w}x{h}"] = three
+    print("sim bridge benchmark (one process, one core)")
+    print(f"  physics only            RTF {res['rtf_physics_only']:8.1f}x")
+    for rate in (15, 30):
+        r = res[f"rtf_3cams_224_{rate}hz"]
+        print(f"  + 3 cams 224 @ {rate} Hz     RTF {r:8.1f}x   "
+              f"({r / res['rtf_physics_only']:.2f} of physics only)")
+    for w, h in ((224, 224), (640, 480)):
+        print(f"  render {w}x{h}: {res[f'render_ms_per_frame_{w}x{h}']:.2f} ms/frame, "
+              f"{res[f'render_ms_3cams_{w}x{h}']:.2f} ms per 3 cameras")
+    ratio = res["render_ms_per_frame_640x480"] / res["render_ms_per_frame_224x224"]
+    res["render_ratio_640x480_vs_224"] = ratio
+    print(f"  640x480 / 224x224 render time: {ratio:.2f}x")
+    return res
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(), indent=2))
