@@ -16,19 +16,13 @@ import threading
 import time
 from pathlib import Path
 
-# The xr1 topics (docs/ARCHITECTURE.md, INTERFACES.md): inputs, chunks, commands, health.
+from xr1_msgs_py import topics
+
+# The xr1 topics (INTERFACES.md): inputs, chunks, commands, health.
 DEFAULT_TOPICS = [
-    "/camera/ego/image_raw",
-    "/camera/left_wrist/image_raw",
-    "/camera/right_wrist/image_raw",
-    "/joint_states",
-    "/instruction",
-    "/xr1/estop",
-    "/xr1/action_chunk",
-    "/joint_trajectory_controller/joint_trajectory",
-    "/cmd_vel",
-    "/xr1/status",
-    "/diagnostics",
+    topics.CAMERA_EGO, topics.CAMERA_LEFT_WRIST, topics.CAMERA_RIGHT_WRIST, topics.JOINT_STATES,
+    topics.INSTRUCTION, topics.ESTOP, topics.ACTION_CHUNK, topics.JOINT_TRAJECTORY,
+    topics.CMD_VEL, topics.STATUS, topics.DIAGNOSTICS,
 ]
 
 
