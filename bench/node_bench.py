@@ -158,9 +158,9 @@ def _run_case(name: str, ckpt: str, worker: str, instruct: bool, work: Path, pro
 def run() -> dict:
     work = Path(tempfile.mkdtemp(prefix="xr1_node_bench_"))
     ckpt = str(work / "tiny")
-    subprocess.run([PY, "-m", "xr1_policy_node.model", "init", "--preset", "tiny", "--seed",
-                    "0", "--out", ckpt], cwd=ROOT, check=True, timeout=300,
-                   stdout=subprocess.DEVNULL)
+    from xr1_policy_node.demo import make_tiny_checkpoint
+
+    make_tiny_checkpoint(ckpt)
     probe = _Probe()
     bridge = _start([PY, "-m", "sim_bridge", "--config", "config/sim.yaml"], work / "bridge.log")
     out: dict = {"window_s": WINDOW_S}

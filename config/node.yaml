@@ -17,7 +17,7 @@ xr1_policy_node:
     image_width: 224
     image_height: 224
     camera_staleness_s: 0.5
-    joint_state_staleness_s: 0.2
+    joint_state_staleness_s: 0.3
     camera_state_tolerance_s: 0.25
     max_instruction_bytes: 1024
     dry_run: false

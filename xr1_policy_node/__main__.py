@@ -57,7 +57,7 @@ def load_config(args: argparse.Namespace):
 
 def main(args: list[str] | None = None) -> int:
     import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     argv = sys.argv[1:] if args is None else args
@@ -81,7 +81,10 @@ def main(args: list[str] | None = None) -> int:
     node = None
     try:
         node = PolicyNode(cfg)
-        executor = MultiThreadedExecutor(num_threads=3)
+        # Every callback is short (the policy runs in its own process), so one thread serves
+        # them all; rclpy's MultiThreadedExecutor costs more Python time per callback than
+        # it could save here.
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)

@@ -25,6 +25,23 @@ ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
 
 
+def make_tiny_checkpoint(out: str, robot_yaml: str | None = None, seed: int = 0) -> str:
+    """A tiny random checkpoint shaped for the robot (state/action dims from robot.yaml).
+
+    Same as `python -m xr1_policy_node.model init --preset tiny`, with the preset's state and
+    action dimensions set from the robot description, so the node can load it.
+    """
+    from xr1_policy_node.kinematics import RobotDescription
+    from xr1_policy_node.kinematics.names import ROBOT_YAML
+    from xr1_policy_node.model import get_preset, init_checkpoint
+
+    desc = RobotDescription.load(robot_yaml or ROBOT_YAML)
+    cfg = get_preset("tiny").replace(state_dim=desc.state_layout.dim,
+                                     action_dim=desc.action_layout.dim)
+    init_checkpoint(cfg, seed, out)
+    return out
+
+
 def _start(name: str, args: list[str], log_dir: Path) -> tuple[subprocess.Popen, Path]:
     log = log_dir / f"{name}.log"
     print(f"[demo] start {name}: {shlex.join(args)}  (log: {log})", flush=True)
@@ -119,10 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     ckpt = args.checkpoint
     if not ckpt:
         ckpt = str(work / "tiny_checkpoint")
-        cmd = [PY, "-m", "xr1_policy_node.model", "init", "--preset", "tiny", "--seed", "0",
-               "--out", ckpt]
-        print(f"[demo] no checkpoint given: {shlex.join(cmd)}", flush=True)
-        subprocess.run(cmd, cwd=ROOT, check=True, timeout=300)
+        print(f"[demo] no checkpoint given: a tiny random one (seed 0) in {ckpt}", flush=True)
+        make_tiny_checkpoint(ckpt)
     monitor = Monitor()
     bridge, bridge_log = _start("sim_bridge", [PY, "-m", "sim_bridge", "--config",
                                                "config/sim.yaml", "--seed", str(args.seed)], work)

@@ -233,10 +233,15 @@ class PolicyNode(Node):
         self._diag_pub.publish(diagnostics_msg(snap, self.get_name(),
                                                self.get_clock().now().to_msg()))
         if snap.mode != self._last_mode or snap.faults != self._last_faults:
-            log = self.get_logger().warning if snap.faults else self.get_logger().info
-            log(f"mode={snap.mode.name} episode={snap.episode_id} faults={list(snap.faults)} "
-                + " ".join(f"{k}: {snap.fault_details[k]}" for k in snap.faults
-                           if k in snap.fault_details))
+            text = (f"mode={snap.mode.name} episode={snap.episode_id} "
+                    f"faults={list(snap.faults)} "
+                    + " ".join(f"[{k}: {snap.fault_details[k]}]" for k in snap.faults
+                               if k in snap.fault_details))
+            # rclpy pins a severity per call site: one call per severity.
+            if snap.faults:
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().info(text)
             self._last_mode, self._last_faults = snap.mode, snap.faults
 
     def hold_and_close(self) -> None:

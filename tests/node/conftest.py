@@ -2,23 +2,20 @@
 
 from __future__ import annotations
 
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from node_helpers import PY, ROOT, Probe, Proc  # noqa: E402
+from node_helpers import Probe, Proc  # noqa: E402
 
 
 @pytest.fixture(scope="session")
 def tiny_checkpoint(tmp_path_factory) -> str:
-    out = tmp_path_factory.mktemp("ckpt") / "tiny"
-    subprocess.run([PY, "-m", "xr1_policy_node.model", "init", "--preset", "tiny", "--seed", "0",
-                    "--out", str(out)], cwd=ROOT, check=True, timeout=300,
-                   stdout=subprocess.DEVNULL)
-    return str(out)
+    from xr1_policy_node.demo import make_tiny_checkpoint
+
+    return make_tiny_checkpoint(str(tmp_path_factory.mktemp("ckpt") / "tiny"))
 
 
 @pytest.fixture

@@ -98,10 +98,13 @@ def _check_continuous(log, dt=0.01):
     vel = np.array([c.velocities[PIDX] for _, c in log])
     assert np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))
     assert np.all(np.abs(vel) <= LIM.vel * 1.001)
-    # One control tick apart: position steps within the velocity limit, velocity steps
-    # within the acceleration limit (ruckig's), at every splice.
-    assert np.all(np.abs(np.diff(pos, axis=0)) <= LIM.vel * dt * 1.05 + 1e-9)
-    assert np.all(np.abs(np.diff(vel, axis=0)) <= LIM.acc * dt * 1.05 + 1e-9)
+    # Control periods between commands (a late tick advances the motion by several):
+    # position steps within the velocity limit, velocity steps within the acceleration
+    # limit (ruckig's), at every splice.
+    t = np.array([t for t, _ in log])
+    k = np.clip(np.round(np.diff(t) / dt), 1, 5)[:, None]
+    assert np.all(np.abs(np.diff(pos, axis=0)) <= LIM.vel * dt * k * 1.05 + 1e-9)
+    assert np.all(np.abs(np.diff(vel, axis=0)) <= LIM.acc * dt * k * 1.05 + 1e-9)
 
 
 def test_waits_for_instruction_then_runs_chunks_continuously(rig_factory):

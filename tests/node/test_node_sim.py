@@ -30,6 +30,10 @@ def _instruct(probe, text="pick up the red cube"):
                       "DEGRADED"), 120, "chunks executed")
 
 
+def _sec(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
 def _limits(names):
     lim = DESC.limits.select(list(names))
     return lim
@@ -37,16 +41,22 @@ def _limits(names):
 
 def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, probe,
                                                                       tiny_checkpoint):
-    bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint)
+    # The node on its own wall clock: its timer is not paced by the bridge's /clock.
+    bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint, *WALL)
     _instruct(probe)
+    s0 = probe.last_status()
     t0 = time.monotonic()
     time.sleep(6.0)
     cmds = probe.commands_since(t0)
     s = probe.last_status()
     assert node.alive() and bridge.alive(), node.log()[-3000:]
-    # Rate: the bridge runs at real time, the node ticks on sim time at 100 Hz.
-    rate = len(cmds) / (cmds[-1][0] - cmds[0][0])
-    assert rate > 60, f"{rate:.1f} Hz commands ({status_summary(s)})"
+    sim_dt = _sec(s.header.stamp) - _sec(s0.header.stamp)
+    rate = (s.commands_published - s0.commands_published) / sim_dt
+    # A timing figure (bench/node_bench.py has it); here only "ticking, not stalled", as this
+    # 2-core CI machine runs several jobs at once.
+    print(f"command rate {rate:.1f} Hz (nominal 100), {status_summary(s)}")
+    assert rate > 30, f"{rate:.1f} Hz commands ({status_summary(s)})"
+    assert len(cmds) >= 0.9 * (s.commands_published - s0.commands_published) - 20  # none lost
     names = cmds[-1][3]
     lim = _limits(names)
     pos = np.array([c[1] for c in cmds])

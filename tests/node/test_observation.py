@@ -76,3 +76,22 @@ def test_clock_going_back_is_not_fresh():
     buf = ObservationBuffer(4, (8, 8), LIMITS)
     _full(buf, 10.0)
     assert buf.snapshot(2.0) is None  # received "in the future": not trusted
+
+
+def test_state_matched_to_image_time_from_history():
+    buf = ObservationBuffer(4, (8, 8), LIMITS)
+    for i in range(20):  # states at 100 Hz, t = 0.00 .. 0.19
+        buf.put_joint_state(np.full(4, float(i)), stamp=i * 0.01, received=i * 0.01)
+    for k in CAMERA_KEYS:  # images rendered at 0.10, arriving late
+        buf.put_image(k, _img(), stamp=0.10, received=0.19)
+    snap = buf.snapshot(0.19)
+    assert snap is not None and snap.stamp == 0.10 and np.all(snap.q == 10.0)
+
+
+def test_history_cleared_when_stamps_go_back():
+    buf = ObservationBuffer(4, (8, 8), LIMITS)
+    _full(buf, 50.0)
+    buf.put_joint_state(np.ones(4), stamp=0.5, received=50.1)  # a restarted simulator
+    for k in CAMERA_KEYS:
+        buf.put_image(k, _img(), stamp=50.0, received=50.1)
+    assert buf.snapshot(50.1) is None  # the only state left is far from the images

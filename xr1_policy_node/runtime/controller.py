@@ -30,6 +30,7 @@ _WORKER_FAULTS = ("checkpoint_load_failed", "worker_dead", "inference_timeout",
                   "worker_start_timeout")
 EVENT_SHOW_S = 5.0  # how long a one-off fault (bad message) stays in the status
 TIME_JUMP_S = 0.5  # the clock going back by more than this = a restarted simulator
+MAX_CATCH_UP = 5  # most control periods one tick advances the motion by
 
 
 @dataclass(frozen=True)
@@ -185,8 +186,15 @@ class Controller:
         if self._last_tick_wall is not None:
             self.period.add(wall - self._last_tick_wall)
         self._last_tick_wall = wall
-        if self._last_now is not None and now < self._last_now - TIME_JUMP_S:
-            self._time_jump(now)
+        # Ticks the node clock skipped (a sim /clock that came in bunches): the motion catches
+        # up so that trajectories keep their timing on the node clock.
+        steps = 1
+        if self._last_now is not None:
+            if now < self._last_now - TIME_JUMP_S:
+                self._time_jump(now)
+            else:
+                steps = int(min(MAX_CATCH_UP, max(1, round((now - self._last_now)
+                                                             / self.cfg.control_dt))))
         self._last_now = now
         self.scheduler.tick(now)
         self._handle(self.worker.poll(), now)
@@ -212,9 +220,12 @@ class Controller:
         if mode == Mode.ESTOP:
             return self._emit(now, self.motion.hold_command(), hold=True)
         if mode in (Mode.HOLDING, Mode.IDLE) or self._stopping:
-            self._drop_chunk()
+            if mode != Mode.HOLDING or self._latched:
+                self._drop_chunk()
+            # Held for stale inputs only: the chunk stays; on recovery it resumes at the
+            # action its timestamps say is due (the ones that passed are skipped).
             self.motion.stop()
-            out = self.motion.update()
+            out = self.motion.update(steps)
             if self._stopping and self.motion.at_rest():
                 self._stopping = False
             return self._emit(now, out, hold=True)
@@ -227,7 +238,7 @@ class Controller:
             self.motion.set_waypoint(self.scheduler.stop_waypoint())
         if self.scheduler.remaining() == 0:
             self.motion.stop_base()  # out of actions: the base must not keep driving
-        out = self.motion.update()
+        out = self.motion.update(steps)
         cmd = self._emit(now, out, hold=False)
         if self._e2e_from is not None and wp is not None:
             self.lat_e2e.add(now - self._e2e_from)
@@ -384,7 +395,7 @@ class Controller:
             source=ext.source if ext else self.worker.worker.source,
             inference_latency=ext.inference_latency if ext else latency,
             image_stamp=image_stamp)
-        if self.estop or self.hold_faults(now) or not self.active:
+        if self.estop or not self.active or bool(self._latched):
             self.scheduler.chunks_dropped += 1
             return
         if self.scheduler.accept(planned, now):

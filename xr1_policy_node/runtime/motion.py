@@ -92,7 +92,13 @@ class MotionStage:
         return (self._vel is not None and float(np.max(np.abs(self._vel))) < AT_REST_VEL
                 and float(np.max(np.abs(self._twist))) < AT_REST_VEL)
 
-    def update(self) -> MotionOut:
+    def update(self, steps: int = 1) -> MotionOut:
+        """Advance `steps` control periods (normally 1); returns the guarded command."""
+        for _ in range(steps):
+            pos, vel, twist = self._step()
+        return self._full(pos, vel, twist)
+
+    def _step(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         try:
             pos, vel, _ = self._smoother.update()
         except Exception:  # ruckig refused this target (RuckigError): brake instead
@@ -108,7 +114,7 @@ class MotionStage:
         self._twist = twist
         self.clamps_total += clamps
         self._pos, self._vel = pos, vel
-        return self._full(pos, vel, twist)
+        return pos, vel, twist
 
     def hold_command(self) -> MotionOut:
         return self._full(self._pos, np.zeros_like(self._pos), np.zeros(3))

@@ -1,12 +1,16 @@
 """Observation assembly: latest frame per camera + latest joint state, with freshness rules.
 
 Staleness is judged by *receive* time on the node clock (robust to a sensor whose clock is
-offset); camera-to-state synchronisation is judged by the messages' own stamps. An observation
-is only formed when every source is fresh and in sync.
+offset); camera-to-state synchronisation is judged by the messages' own stamps. Cameras arrive
+later than joint states (rendering, exposure, transport), so the observation's state is the
+one in a short history nearest to the newest image stamp, not simply the latest: the state
+the model sees matches its images. An observation is only formed when every source is fresh
+and the chosen state is within the tolerance of every image.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +18,7 @@ import numpy as np
 # Observation image keys of the model, in prompt order.
 CAMERA_KEYS = ("ego", "left_wrist", "right_wrist")
 JOINT_STATE_SOURCE = "joint_states"
+STATE_HISTORY = 200  # joint states kept to match camera stamps (2 s at 100 Hz)
 
 
 @dataclass(frozen=True)
@@ -51,6 +56,7 @@ class ObservationBuffer:
         self._keys = camera_keys
         self._images: dict[str, _Latest] = {}
         self._state: _Latest | None = None
+        self._history: deque[_Latest] = deque(maxlen=STATE_HISTORY)
         # Rejected inputs by source: last reason (cleared when a good sample arrives).
         self._rejected: dict[str, str] = {}
         self.rejected_total = 0
@@ -78,6 +84,9 @@ class ObservationBuffer:
             raise ValueError(f"joint state: expected {self._n} finite positions, got shape "
                              f"{q.shape}")
         self._state = _Latest(q, float(stamp), float(received))
+        if self._history and stamp < self._history[-1].stamp:
+            self._history.clear()  # stamps went back (restarted sim): old states are void
+        self._history.append(self._state)
         self._rejected.pop(JOINT_STATE_SOURCE, None)
 
     def reject(self, source: str, code: str) -> None:
@@ -106,10 +115,20 @@ class ObservationBuffer:
         out.extend(sorted(set(self._rejected.values())))
         return out
 
-    def _out_of_sync(self) -> bool:
-        assert self._state is not None
+    def _matching_state(self) -> _Latest | None:
+        """The state nearest in stamp to the newest image, if within tolerance of all images."""
+        if not self._keys:
+            return self._state
+        stamps = [self._images[k].stamp for k in self._keys]
+        target = max(stamps)
+        best = min(self._history, key=lambda s: abs(s.stamp - target), default=None)
+        if best is None:
+            return None
         tol = self._limits.camera_state_tolerance_s
-        return any(abs(self._images[k].stamp - self._state.stamp) > tol for k in self._keys)
+        return best if all(abs(t - best.stamp) <= tol for t in stamps) else None
+
+    def _out_of_sync(self) -> bool:
+        return self._matching_state() is None
 
     def snapshot(self, now: float) -> Snapshot | None:
         """The current observation, or None unless every source is fresh and in sync."""
@@ -119,15 +138,16 @@ class ObservationBuffer:
             img = self._images.get(key)
             if img is None or not 0.0 <= now - img.received <= self._limits.camera_staleness_s:
                 return None
-        if self._out_of_sync():
+        state = self._matching_state()
+        if state is None:
             return None
-        assert self._state is not None
         return Snapshot(images={k: self._images[k].value for k in self._keys},
-                        q=self._state.value.copy(), stamp=self._state.stamp,
+                        q=state.value.copy(), stamp=state.stamp,
                         image_stamps={k: self._images[k].stamp for k in self._keys})
 
     def clear(self) -> None:
         """Forget everything (e.g. after the clock jumped back: a restarted simulator)."""
         self._images.clear()
         self._state = None
+        self._history.clear()
         self._rejected.clear()

@@ -170,6 +170,7 @@ class ProcessWorker(_Base):
                     self.info = header["info"]
                 elif kind == "load_error":
                     self.state, self.error = FAILED, header["detail"]
+                    self._proc.join(timeout=5)  # it exits after reporting: reap it
                 elif kind == "result":
                     self._busy_since = None
                     return _result_from(header, arrays)
