@@ -1,4 +1,5 @@
-"""`python -m sim_bridge --config config/sim.yaml [--seed N] [--speed F] [--ros-args ...]`."""
+"""`python -m sim_bridge --config config/sim.yaml [--seed N] [--speed F] [--no-cameras]
+[--expert] [--ros-args ...]`."""
 
 from __future__ import annotations
 
@@ -19,6 +20,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speed", type=float, default=None,
                         help="sim seconds per wall second (0 = as fast as possible)")
     parser.add_argument("--no-cameras", action="store_true", help="do not render cameras")
+    parser.add_argument("--expert", action="store_true",
+                        help="publish the scripted expert's chunks on /xr1/action_chunk")
     args = parser.parse_args(argv)
 
     from sim_bridge.config import load_config
@@ -31,6 +34,8 @@ def main(argv: list[str] | None = None) -> int:
         changes["speed"] = args.speed
     if args.no_cameras:
         changes["cameras_enabled"] = False
+    if args.expert:
+        changes["expert_enabled"] = True
     cfg = cfg.replace(**changes)
 
     from sim_bridge.node import spin

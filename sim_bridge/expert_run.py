@@ -34,6 +34,9 @@ def run_expert_episode(sim: SimCore, expert: ScriptedExpert, solver: object,
                        settle: float = 1.0, stop_phase: str | None = None) -> EpisodeResult:
     """One episode from the sim's current reset state; stops `settle` s after success.
 
+    solver: the kinematics ChunkSolver (what the policy node runs), or anything with
+    `solve(actions, reference_q, warm_q)` giving (H, n) joint positions.
+
     stop_phase: stop (the robot then holds) as soon as the plan enters this phase.
     """
     expert.reset()
@@ -51,6 +54,7 @@ def run_expert_episode(sim: SimCore, expert: ScriptedExpert, solver: object,
             break
         chunk = expert.chunk(horizon, step_dt)
         q = solver.solve(chunk.actions, chunk.reference_q, warm)
+        q = getattr(q, "positions", q)  # kinematics ChunkSolver returns a JointChunk
         points = [TrajectoryPoint(list(q[i, cols]), (), (), (i + 1) * step_dt)
                   for i in range(horizon)]
         if sim.submit_trajectory(names, points) is None:

@@ -110,6 +110,18 @@ class SimBridgeNode(Node):
         self.create_subscription(String, cfg.reset_topic, self._on_reset, 10)
         self.create_timer(1.0, self._publish_stats)
 
+        self.expert = None
+        self._chunk_id = 0
+        if cfg.expert_enabled:
+            from xr1_msgs.msg import ActionChunk
+
+            from sim_bridge.expert import ScriptedExpert
+            from xr1_msgs_py import CHUNK_QOS
+
+            self.expert = ScriptedExpert(self.sim)
+            self.expert.reset()
+            self.pub_chunk = self.create_publisher(ActionChunk, cfg.action_chunk_topic, CHUNK_QOS)
+
         self._last_milestones = ""
         self._last_success: bool | None = None
         self._publish_episode()
@@ -171,11 +183,13 @@ class SimBridgeNode(Node):
         cfg = self.cfg
         js_period = 1.0 / cfg.joint_state_rate_hz
         cam_period = 1.0 / cfg.camera_rate_hz
-        next_js = next_cam = self.sim.time
+        chunk_period = cfg.expert_replan_steps * cfg.expert_chunk_dt
+        next_js = next_cam = next_chunk = self.sim.time
         self.pacer.start(self.sim.time)
         while not self._stop.is_set():
             snap: Snapshot | None = None
             js = None
+            chunk = None
             with self._lock:
                 reset = self._pending_reset
                 self._pending_reset = None
@@ -184,7 +198,9 @@ class SimBridgeNode(Node):
                         self.sim.reset(reset.get("seed"), reset.get("target"))
                     except ValueError as err:
                         self.get_logger().error(f"reset failed: {err}")
-                    next_js = next_cam = self.sim.time
+                    if self.expert is not None:
+                        self.expert.reset()
+                    next_js = next_cam = next_chunk = self.sim.time
                     self.pacer.start(self.sim.time)
                 milestones = self.sim.step_control()
                 now = self.sim.time
@@ -194,6 +210,10 @@ class SimBridgeNode(Node):
                 if self.renderer is not None and now + 1e-9 >= next_cam:
                     snap = self.sim.snapshot()
                     next_cam += cam_period * max(1, int((now - next_cam) / cam_period) + 1)
+                if self.expert is not None and now + 1e-9 >= next_chunk:
+                    chunk = (self.expert.chunk(30, cfg.expert_chunk_dt), self.sim.joint_state(),
+                             self.sim.episode_id)
+                    next_chunk += chunk_period
                 ms_json = milestones.to_json()
                 success = milestones.success
             if reset is not None:
@@ -204,6 +224,8 @@ class SimBridgeNode(Node):
                     js.names, js.position, js.velocity, js.effort, stamp=js.stamp))
             if snap is not None and self.renderer is not None:
                 self.renderer.post(snap)
+            if chunk is not None:
+                self._publish_chunk(*chunk)
             if ms_json != self._last_milestones:
                 self._last_milestones = ms_json
                 self.pub_milestones.publish(String(data=ms_json))
@@ -220,6 +242,18 @@ class SimBridgeNode(Node):
             frame_id = CAMERAS[key][1]
             self.pub_images[key].publish(
                 numpy_to_image(img, "rgb8", stamp=snap.time, frame_id=frame_id))
+
+    def _publish_chunk(self, chunk, ref, episode_id: int) -> None:  # noqa: ANN001
+        from xr1_msgs_py import ActionChunkData, JointArrays, chunk_to_msg
+
+        self._chunk_id += 1
+        data = ActionChunkData(
+            actions=chunk.actions, stamp=chunk.stamp, chunk_id=self._chunk_id,
+            episode_id=episode_id, step_dt=chunk.step_dt,
+            layout_version=str(self.expert.codec.layout.version),
+            reference=JointArrays(ref.names, ref.position, ref.velocity, ref.effort, ref.stamp),
+            source="scripted_expert", inference_latency=0.0)
+        self.pub_chunk.publish(chunk_to_msg(data))
 
     def _publish_episode(self) -> None:
         spec = self.sim.spec

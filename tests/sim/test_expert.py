@@ -1,4 +1,5 @@
-"""The scripted expert, chunk -> ActionCodec decode -> IK -> JointTrajectory, on the sim core."""
+"""The scripted expert on the sim core: chunk -> kinematics ChunkSolver (decode, EE clamps, IK,
+joint clamps: the policy node's execution path) -> JointTrajectory -> physics."""
 
 from __future__ import annotations
 
@@ -7,16 +8,32 @@ import pytest
 
 from sim_bridge.config import SimConfig
 from sim_bridge.expert import ScriptedExpert
-from sim_bridge.expert_ik import MujocoChunkIK
 from sim_bridge.expert_run import run_expert_episode
 from sim_bridge.sim import SimCore
+from xr1_policy_node.kinematics import ChunkSolver
 
 
 @pytest.fixture(scope="module")
 def setup():
     sim = SimCore(SimConfig(cameras_enabled=False, seed=1234))
     expert = ScriptedExpert(sim)
-    return sim, expert, MujocoChunkIK(sim, expert.codec)
+    return sim, expert, CountingSolver(ChunkSolver(expert.codec.desc))
+
+
+class CountingSolver:
+    """ChunkSolver that keeps what it clamped and whether every IK step converged."""
+
+    def __init__(self, solver: ChunkSolver) -> None:
+        self.solver = solver
+        self.clamps: dict[str, int] = {}
+        self.not_ok = 0
+
+    def solve(self, actions, reference_q, warm_q):
+        chunk = self.solver.solve(actions, reference_q, warm_q)
+        for k, v in chunk.clamps.items():
+            self.clamps[k] = self.clamps.get(k, 0) + v
+        self.not_ok += not chunk.ok
+        return chunk
 
 
 def test_expert_chunks_are_relative_to_the_reference_state(setup):
@@ -48,4 +65,5 @@ def test_expert_succeeds_on_at_least_90_percent_of_20_seeded_episodes(setup):
     assert {r.arm for r in results} == {"left", "right"}
     assert all(r.milestones.grasped and r.milestones.lifted for r in results if r.success)
     assert sim.rejections.total == 0
-    assert solver.max_error < 1e-3
+    # the expert's chunks are within the safety limits and every IK step converged
+    assert solver.clamps == {} and solver.not_ok == 0

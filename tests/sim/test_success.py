@@ -8,9 +8,9 @@ import pytest
 
 from sim_bridge.config import SimConfig
 from sim_bridge.expert import ScriptedExpert
-from sim_bridge.expert_ik import MujocoChunkIK
 from sim_bridge.expert_run import run_expert_episode
 from sim_bridge.sim import SimCore
+from xr1_policy_node.kinematics import ChunkSolver
 
 
 def place_cube(sim: SimCore, color: str, xyz, vel=(0, 0, 0)) -> None:
@@ -72,7 +72,7 @@ def test_a_cube_held_in_the_gripper_inside_the_bin_is_not_a_success():
     """Run the expert and stop it where it would open the gripper: inside the bin, but held."""
     sim = SimCore(SimConfig(cameras_enabled=False, seed=11))
     expert = ScriptedExpert(sim)
-    run_expert_episode(sim, expert, MujocoChunkIK(sim, expert.codec), stop_phase="open")
+    run_expert_episode(sim, expert, ChunkSolver(expert.codec.desc), stop_phase="open")
     sim.run_for(0.5)
     pos, _ = sim.task.cube_pose(sim.data, sim.spec.target)
     centre, rot, half = sim.task.bin_interior(sim.data)
