@@ -42,7 +42,7 @@ class SimConfig:
     # --- task: pick the named cube and place it in the bin ---
     task: str = "pick_place"
     publish_instruction: bool = True  # also publish the instruction on /instruction at reset
-    episode_timeout_s: float = 60.0  # sim s; reported in /sim/task, 0 = no limit
+    episode_timeout_s: float = 60.0  # sim s an evaluator should allow; sent in /sim/task (0 = none)
     cube_x_min: float = 0.38  # m, world frame (robot base starts at the origin facing +x)
     cube_x_max: float = 0.5
     cube_y_min: float = -0.3

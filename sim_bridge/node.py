@@ -259,7 +259,9 @@ class SimBridgeNode(Node):
         spec = self.sim.spec
         if spec is None:
             return
-        self.pub_task.publish(String(data=spec.to_json()))
+        task = json.loads(spec.to_json())
+        task["timeout_s"] = self.cfg.episode_timeout_s  # for evaluators: 0 = no limit
+        self.pub_task.publish(String(data=json.dumps(task, sort_keys=True)))
         if self.pub_instruction is not None:
             self.pub_instruction.publish(String(data=spec.instruction))
         self.get_logger().info(f"episode {spec.episode_id}: '{spec.instruction}'")

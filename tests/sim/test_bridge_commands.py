@@ -152,4 +152,5 @@ def test_reset_starts_a_new_episode_with_its_instruction(fast_bridge):
         success = probe.success[-1]
     assert task["seed"] == 9 and task["target"] == "green"
     assert task["instruction"] == "put the green cube in the bin"
+    assert task["timeout_s"] == 60.0 and task["target_object"] == "green_cube"
     assert success is False
