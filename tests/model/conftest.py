@@ -12,7 +12,8 @@ from xr1_policy_node.model.observation import Observation
 from xr1_policy_node.model.presets import tiny
 from xr1_policy_node.model.prompt import Preprocessor, load_tokenizer
 
-torch.set_num_threads(2)
+# One thread: on a shared, loaded 2-core machine OpenMP's spinning makes 2 threads far slower.
+torch.set_num_threads(1)
 
 
 def make_model(cfg: XR1Config, seed: int = 0, scramble: bool = True) -> XR1Model:

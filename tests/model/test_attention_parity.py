@@ -61,7 +61,7 @@ def _dit_forward(model, dit, prefix, extra_ids, start_pos) -> torch.Tensor:
 def test_cached_attention_matches_full_forward(model, pre, cfg):
     dit = _vlm_as_dit(model)
     obs = make_obs(cfg, 1)
-    inputs = pre.batch([(obs.images, pre.instruction_ids("pick up the red cube"))])
+    inputs = pre.batch([(obs.images, "pick up the red cube")])
     prefix = model.encode_prefix(inputs, torch.from_numpy(obs.state)[None])
     # The DiT sees the prompt's K/V only: not the state or Choice Policy tokens after it.
     assert prefix.kv[0][0].shape[2] == inputs.input_ids.shape[1]
@@ -83,7 +83,7 @@ def test_parity_with_left_padded_batch(model, pre, cfg):
     dit = _vlm_as_dit(model)
     obs = [make_obs(cfg, 2, size=(160, 224)), make_obs(cfg, 3)]
     texts = ["open the drawer", "pick up the green sponge and wipe the whole table twice"]
-    inputs = pre.batch([(o.images, pre.instruction_ids(t)) for o, t in zip(obs, texts, strict=True)])
+    inputs = pre.batch([(o.images, t) for o, t in zip(obs, texts, strict=True)])
     assert (inputs.attention_mask == 0).any()
     states = torch.from_numpy(__import__("numpy").stack([o.state for o in obs]))
     prefix = model.encode_prefix(inputs, states)

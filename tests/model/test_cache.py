@@ -9,7 +9,7 @@ from .conftest import make_obs
 
 def _setup(model, pre, cfg, seed=0):
     obs = make_obs(cfg, seed)
-    inputs = pre.batch([(obs.images, pre.instruction_ids("stack the cups"))])
+    inputs = pre.batch([(obs.images, "stack the cups")])
     state = torch.from_numpy(obs.state)[None]
     noise = torch.randn((1, cfg.chunk_size, cfg.action_dim), generator=torch.Generator().manual_seed(seed))
     return inputs, state, noise
@@ -71,7 +71,7 @@ def test_dit_cannot_see_choice_policy_tokens(model, pre, cfg):
 def test_dit_output_depends_on_context(model, pre, cfg):
     """Guard for the test above: the DiT does read the prompt K/V it is given."""
     inputs, state, noise = _setup(model, pre, cfg, seed=3)
-    other = pre.batch([(make_obs(cfg, 9).images, pre.instruction_ids("stack the cups"))])
+    other = pre.batch([(make_obs(cfg, 9).images, "stack the cups")])
     a, _ = model.sample(inputs, state, noise)
     b, _ = model.sample(other, state, noise)
     assert (a - b).abs().max() > 1e-4

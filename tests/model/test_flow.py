@@ -11,13 +11,16 @@ from .conftest import make_obs
 
 
 def test_euler_lands_on_the_point_mass_flow():
-    """The ideal field of a single data point a is (a - x) / (1 - tau); Euler is exact on it."""
-    a = torch.randn(2, 30, 19, dtype=torch.float64)
-    x0 = torch.randn(2, 30, 19, dtype=torch.float64)
+    """The ideal field of a single data point a is (a - x) / (1 - tau); Euler is exact on it
+    (up to the float32 timestep grid the integrator hands the field: 1e-7 relative)."""
+    gen = torch.Generator().manual_seed(0)
+    a = torch.randn(2, 30, 19, dtype=torch.float64, generator=gen)
+    x0 = torch.randn(2, 30, 19, dtype=torch.float64, generator=gen)
     for steps, dt in ((5, 0.2), (10, 0.1), (4, 0.25)):
         field = lambda x, tau, i: (a - x) / (1 - tau[..., None].double())  # noqa: E731
         out = euler_integrate(field, x0, steps, dt)
-        assert torch.allclose(out, a, atol=1e-12)
+        assert torch.allclose(out, a, atol=1e-6)
+        assert not torch.allclose(euler_integrate(field, x0, steps - 1, dt), a, atol=1e-2)
 
 
 def test_euler_is_the_left_riemann_sum():
@@ -74,7 +77,7 @@ def test_noisy_actions_interpolates():
 @torch.no_grad()
 def test_model_sample_keeps_prefix(model, pre, cfg):
     obs = make_obs(cfg, 4)
-    inputs = pre.batch([(obs.images, pre.instruction_ids("wave"))])
+    inputs = pre.batch([(obs.images, "wave")])
     state = torch.from_numpy(obs.state)[None]
     fixed = torch.randn(1, 5, cfg.action_dim)
     noise = torch.randn(1, cfg.chunk_size, cfg.action_dim)
@@ -87,7 +90,7 @@ def test_model_sample_keeps_prefix(model, pre, cfg):
 @torch.no_grad()
 def test_step_count_and_dt_configurable(model, pre, cfg):
     obs = make_obs(cfg, 5)
-    inputs = pre.batch([(obs.images, pre.instruction_ids("wave"))])
+    inputs = pre.batch([(obs.images, "wave")])
     state = torch.from_numpy(obs.state)[None]
     noise = torch.randn(1, cfg.chunk_size, cfg.action_dim)
     events = []

@@ -148,7 +148,7 @@ def test_choice_head_is_a_single_pass_head(policy, cfg):
     obs = make_obs(cfg, 7)
     out = policy.infer(obs, "go", head="choice")
     assert not any(k.startswith("euler_step") for k in out.timings)
-    inputs = policy.pre.batch([(obs.images, policy.pre.instruction_ids("go"))])
+    inputs = policy.pre.batch([(obs.images, "go")])
     with torch.no_grad():
         p = policy.model.encode_prefix(inputs, torch.from_numpy(obs.state)[None])
     best = int(p.scores[0].argmin())

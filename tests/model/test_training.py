@@ -87,7 +87,7 @@ def test_train_steps_learn_an_image_and_instruction_conditioned_task(small_cfg, 
     with torch.no_grad():
         for k in range(4):
             obs, instr = _sample(small_cfg, rng, k)
-            inputs = pre.batch([(obs.images, pre.instruction_ids(instr))])
+            inputs = pre.batch([(obs.images, instr)])
             noise = torch.randn((1, small_cfg.chunk_size, small_cfg.action_dim),
                                 generator=torch.Generator().manual_seed(k))
             out, _ = model.sample(inputs, torch.from_numpy(obs.state)[None], noise)

@@ -64,29 +64,32 @@ class Policy:
         t0 = time.perf_counter()
         cfg = self.cfg
         images, state = check_observation(observation, cfg)
-        instr_ids = self.pre.instruction_ids(instruction)
+        self.pre.instruction_ids(instruction)  # validates
         fixed = check_prefix(prefix, cfg)
         head = head or cfg.inference_head
         if head not in ("flow", "choice"):
             raise ValueError(f"head must be 'flow' or 'choice', got {head!r}")
         with self._lock, torch.inference_mode():
-            return self._infer(images, state, instr_ids, fixed, seed, head, t0)
+            return self._infer(images, state, instruction, fixed, seed, head, t0)
 
-    def _infer(self, images, state, instr_ids, fixed, seed, head, t0) -> PolicyOutput:
+    def _infer(self, images, state, instruction, fixed, seed, head, t0) -> PolicyOutput:
         cfg, model = self.cfg, self.model
         timings: dict[str, float] = {}
         last = [time.perf_counter()]
 
+        sync = torch.cuda.synchronize if model.device.type == "cuda" else (lambda: None)
+
         def mark(name: str) -> None:
+            sync()  # GPU work is asynchronous: time it where it finishes
             now = time.perf_counter()
             timings[name] = now - last[0]
             last[0] = now
 
         dev, dt = model.device, model.dtype
-        digest = _digest(images, state, instr_ids)
+        digest = _digest(images, state, instruction)
         s = torch.from_numpy(self.norm.normalise_state(state))[None].to(dev)
         hit = self._cached is not None and self._cached[0] == digest
-        inputs = None if hit else self.pre.batch([(images, instr_ids)]).to(dev, dt)
+        inputs = None if hit else self.pre.batch([(images, instruction)]).to(dev, dt)
         mark("preprocess")
         if hit:
             prefix = self._cached[1]
@@ -119,12 +122,12 @@ class Policy:
         return PolicyOutput(actions=actions.astype(np.float32), timings=timings, prefix_cache_hit=hit)
 
 
-def _digest(images: dict[str, np.ndarray], state: np.ndarray, instr_ids: list[int]) -> bytes:
+def _digest(images: dict[str, np.ndarray], state: np.ndarray, instruction: str) -> bytes:
     h = hashlib.blake2b(digest_size=16)
     for cam in sorted(images):
         h.update(cam.encode())
         h.update(np.asarray(images[cam].shape, dtype=np.int64).tobytes())
         h.update(images[cam].tobytes())
     h.update(state.tobytes())
-    h.update(np.asarray(instr_ids, dtype=np.int64).tobytes())
+    h.update(instruction.encode())
     return h.digest()

@@ -3,8 +3,8 @@
 user turn: "The following observations are captured from multiple views.\\n# Ego View\\n" <image>
 "\\n# Left-Wrist View\\n" <image> "\\n# Right-Wrist View\\n" <image>
 "\\nGenerate robot actions for the task:\\n{instruction} /no_cot"; assistant turn "<cot></cot>".
-Special tokens are inserted by id, never parsed out of text, so an instruction cannot smuggle
-in an <|image_pad|>.
+An instruction holding a special token (e.g. <|image_pad|>) is rejected before the prompt is
+built, so nothing but the template can place one.
 """
 
 from __future__ import annotations
@@ -99,15 +99,6 @@ class Preprocessor:
         self.special_ids = frozenset(int(i) for i in self.tok.all_special_ids) | frozenset(
             int(i) for i in self.tok.added_tokens_decoder
         )
-        # Constant pieces of the template, tokenised once.
-        text = self._text
-        self.head = [self.ids["im_start"]] + text(
-            "user\nThe following observations are captured from multiple views.")
-        self.view_titles = {cam: text(f"\n# {VIEW_TITLES[cam]}\n") for cam in cfg.cameras}
-        self.task = text("\nGenerate robot actions for the task:\n")
-        self.tail = text(" /no_cot") + [self.ids["im_end"]] + text("\n") + [self.ids["im_start"]] + text(
-            "assistant\n<cot></cot>") + [self.ids["im_end"]] + text("\n")
-
     def _special_id(self, token: str) -> int:
         i = self.tok.convert_tokens_to_ids(token)
         if i is None or i == self.tok.unk_token_id:
@@ -142,24 +133,31 @@ class Preprocessor:
         return (h // self.factor) * (w // self.factor)
 
     # --- building inputs ---------------------------------------------------------------------
-    def sample(self, images: Mapping[str, np.ndarray], instruction_ids: Sequence[int]
-               ) -> tuple[list[int], list[np.ndarray]]:
-        """Token ids (with image placeholders) and the ordered views of one sample."""
-        ids = list(self.head)
-        views = []
+    def render(self, images: Mapping[str, np.ndarray], instruction: str) -> str:
+        """The chat-template text, each image already expanded to its placeholder tokens."""
+        parts = ["<|im_start|>user\nThe following observations are captured from multiple views."]
         for cam in self.cfg.cameras:
-            img = images[cam]
-            views.append(img)
-            n = self.image_tokens(img.shape[0], img.shape[1])
-            ids += self.view_titles[cam] + [self.ids["vision_start"]] + [self.ids["image_pad"]] * n
-            ids.append(self.ids["vision_end"])
-        ids += self.task + list(instruction_ids) + self.tail
-        return ids, views
+            h, w = images[cam].shape[:2]
+            pads = SPECIAL["image_pad"] * self.image_tokens(h, w)
+            parts.append(f"\n# {VIEW_TITLES[cam]}\n{SPECIAL['vision_start']}{pads}{SPECIAL['vision_end']}")
+        parts.append(f"\nGenerate robot actions for the task:\n{instruction} /no_cot<|im_end|>\n"
+                     "<|im_start|>assistant\n<cot></cot><|im_end|>\n")
+        return "".join(parts)
 
-    def batch(self, samples: Sequence[tuple[Mapping[str, np.ndarray], Sequence[int]]]) -> PrefixInputs:
+    def sample(self, images: Mapping[str, np.ndarray], instruction: str) -> tuple[list[int], list[np.ndarray]]:
+        """Token ids (with image placeholders) and the ordered views of one sample.
+
+        The whole text is tokenised at once, as the official processor does (BPE merges across
+        template pieces, e.g. ".\n"); the instruction was checked to hold no special tokens.
+        """
+        ids = self._text(self.render(images, instruction))
+        return ids, [images[cam] for cam in self.cfg.cameras]
+
+    def batch(self, samples: Sequence[tuple[Mapping[str, np.ndarray], str]]) -> PrefixInputs:
+        """samples: (images by camera, instruction) pairs, already validated."""
         seqs, views = [], []
-        for images, instr_ids in samples:
-            ids, v = self.sample(images, instr_ids)
+        for images, instruction in samples:
+            ids, v = self.sample(images, instruction)
             seqs.append(ids)
             views += v
         pix = self.images(images=views, return_tensors="pt")

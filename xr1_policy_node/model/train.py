@@ -63,7 +63,8 @@ class Trainer:
         samples, states = [], []
         for obs, text in zip(batch.observations, batch.instructions, strict=True):
             images, state = check_observation(obs, cfg)
-            samples.append((images, self.pre.instruction_ids(text)))
+            self.pre.instruction_ids(text)  # validates
+            samples.append((images, text))
             states.append(self.norm.normalise_state(state))
         dim_mask = np.array(cfg.action_loss_mask, dtype=bool)[None].repeat(b, 0)
         if batch.action_mask is not None:
