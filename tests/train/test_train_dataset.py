@@ -1,0 +1,144 @@
+"""Dataset reader on a recording made here through the normal topics; bad recordings skipped."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import FRAMES
+
+from xr1_policy_node.data.dataset import build_arrays, norm_stats
+from xr1_policy_node.data.reader import (
+    DEFAULT_ROBOT,
+    DatasetError,
+    ReaderOptions,
+    read_demos,
+    read_episode,
+)
+from xr1_policy_node.kinematics.codec import ActionCodec
+from xr1_policy_node.kinematics.description import RobotDescription
+from xr1_policy_node.recording.bag_writer import BagWriter
+from xr1_policy_node.recording.reader import iter_messages
+from xr1_policy_node.train.preset import small_config
+
+DESC = RobotDescription.load(DEFAULT_ROBOT)
+CODEC = ActionCodec(DESC)
+NOT_REQUIRED = ReaderOptions(require_success=False, min_samples=3)
+
+
+def _read(path):
+    return read_episode(path, DESC, CODEC, NOT_REQUIRED)
+
+
+def test_samples_are_the_expert_commands_with_views_state_and_masks(tiny_demo):
+    path, published, spec = tiny_demo
+    ep = _read(path)
+    n = len(published)
+    assert n == FRAMES and len(ep) == n
+    assert ep.instruction == spec.instruction == f"put the {spec.target} cube in the bin"
+    for cam in ("ego", "left_wrist", "right_wrist"):
+        assert ep.images[cam].shape == (n, 224, 224, 3) and ep.images[cam].dtype == np.uint8
+        assert ep.images[cam].std() > 5  # a rendered scene, not a blank frame
+    assert ep.actions.shape == (n, 30, 19) and ep.states.shape == (n, 38)
+    want = np.stack([a for _, a, _ in published]).astype(np.float32)
+    np.testing.assert_array_equal(ep.actions, want)  # exactly what went out on the topic
+    np.testing.assert_allclose(ep.stamps, [t for t, _, _ in published], atol=1e-9)
+    for i, (_, _, q) in enumerate(published):
+        np.testing.assert_allclose(ep.states[i], CODEC.state_vector(q), atol=1e-6)
+    assert ep.action_mask.shape == (19,) and ep.action_mask.all()  # layout v1 masks nothing
+    # the expert moves one arm towards the target: its EE deltas are not all zero
+    assert np.abs(ep.actions[:, :, 0:3]).max() + np.abs(ep.actions[:, :, 7:10]).max() > 1e-3
+
+
+def test_masked_layout_entries_give_false_mask(tiny_demo):
+    import dataclasses
+
+    path, _, _ = tiny_demo
+    entries = tuple(dataclasses.replace(e, masked=e.name == "base_twist")
+                    for e in DESC.action_layout.entries)
+    desc = DESC.with_action_layout(dataclasses.replace(DESC.action_layout, entries=entries))
+    ep = read_episode(path, desc, ActionCodec(desc), NOT_REQUIRED)
+    assert not ep.action_mask[14:17].any() and ep.action_mask[:14].all() and ep.action_mask[17:].all()
+
+
+def test_arrays_at_model_input_size_and_norm_stats(tiny_demo):
+    path, _, _ = tiny_demo
+    demos = read_demos([path.parent], opt=NOT_REQUIRED)
+    cfg = small_config(vocab_size=64)
+    arrays = build_arrays(demos, cfg)
+    assert arrays.images["ego"].shape == (FRAMES, 64, 64, 3)
+    norm = norm_stats(arrays.states, arrays.actions)
+    assert norm.action_mean.shape == (30, 19) and norm.state_q01.shape == (38,)
+    s = norm.normalise_state(arrays.states)
+    assert np.all(np.abs(s) <= 1.5)  # 1st/99th percentile -> [-1, 1]; still joints map near 0
+
+
+def _rewrite(src, dst, keep=lambda topic, t, ns, data: data):
+    """Copy a bag message by message; `keep` returns new bytes or None to drop."""
+    w = BagWriter(dst)
+    try:
+        for topic, type_name, ns, data in iter_messages(src):
+            out = keep(topic, type_name, ns, data)
+            if out is None:
+                continue
+            if topic not in w.topics:
+                w.add_topic(topic, type_name)
+            w.write(topic, out, ns)
+    finally:
+        w.close()
+    return dst
+
+
+def _edit_chunk(edit):
+    from rclpy.serialization import deserialize_message, serialize_message
+    from xr1_msgs.msg import ActionChunk
+
+    def keep(topic, t, ns, data):
+        if topic != "/xr1/action_chunk":
+            return data
+        msg = deserialize_message(data, ActionChunk)
+        edit(msg)
+        return serialize_message(msg)
+    return keep
+
+
+def test_bad_recordings_are_skipped_with_reasons(tiny_demo, tmp_path):
+    path, _, _ = tiny_demo
+    good = _rewrite(path, tmp_path / "good")
+    _rewrite(path, tmp_path / "no_chunks", lambda topic, t, ns, d: None if topic == "/xr1/action_chunk" else d)
+    _rewrite(path, tmp_path / "layout", _edit_chunk(lambda m: setattr(m, "layout_version", "7")))
+
+    def nan(m):
+        m.actions[3] = float("nan")
+    _rewrite(path, tmp_path / "nan", _edit_chunk(nan))
+    t_mid = None
+
+    def gap(topic, t, ns, d):
+        nonlocal t_mid
+        if topic == "/camera/ego/image_raw":
+            t_mid = t_mid or ns + 0.05e9
+            if t_mid < ns < t_mid + 0.6e9:
+                return None
+        return d
+    _rewrite(path, tmp_path / "gap", gap)
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "empty_0.mcap").write_bytes(b"\x89MCAP0\r\n")  # truncated at the magic
+
+    demos = read_demos([tmp_path], opt=NOT_REQUIRED)
+    assert [e.path for e in demos.episodes] == [good]
+    reasons = {k.rsplit("/", 1)[-1]: v for k, v in demos.skipped.items()}
+    assert reasons["no_chunks"].startswith("missing topics") and "/xr1/action_chunk" in reasons["no_chunks"]
+    assert reasons["layout"].startswith("mismatched action layout")
+    assert reasons["nan"].startswith("NaN")
+    assert reasons["gap"].startswith("gap") and "/camera/ego/image_raw" in reasons["gap"]
+    assert reasons["empty"].startswith("unreadable")
+    report = demos.report()
+    assert report["used"] == 1 and report["skipped"] == 5 and report["samples"] == FRAMES
+
+
+def test_failed_episode_skipped_and_nothing_usable_is_an_error(tiny_demo, tmp_path):
+    path, _, _ = tiny_demo
+    # the 12-frame episode ends long before the cube is placed: /sim/milestones says so
+    with pytest.raises(DatasetError, match="no usable recording.*failed episode"):
+        read_demos([path.parent])
+    with pytest.raises(DatasetError, match="no recordings"):
+        read_demos([tmp_path])

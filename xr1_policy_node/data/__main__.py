@@ -1,0 +1,53 @@
+"""`python -m xr1_policy_node.data record|inspect ...`: make and check demonstration bags.
+
+  record  --sim-config checkpoints/sim_small.yaml --seeds 1000:1160 --out data/demos
+  inspect data/demos        (what the dataset reader would use and skip, with reasons)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def _seeds(text: str) -> list[int]:
+    if ":" in text:
+        a, b = text.split(":", 1)
+        return list(range(int(a), int(b)))
+    return [int(s) for s in text.split(",") if s]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m xr1_policy_node.data", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    rec = sub.add_parser("record", help="record scripted-expert episodes into rosbag2 MCAP bags")
+    rec.add_argument("--sim-config", default="config/sim.yaml")
+    rec.add_argument("--seeds", required=True, help="A:B (range) or a,b,c")
+    rec.add_argument("--out", required=True)
+    rec.add_argument("--noise", type=float, default=0.005, help="EE offset std on executed chunks, m")
+    ins = sub.add_parser("inspect", help="read bags as the dataset reader does; report skips")
+    ins.add_argument("paths", nargs="+")
+    args = parser.parse_args(argv)
+
+    if args.cmd == "record":
+        from sim_bridge.config import load_config
+
+        from .record import DemoOptions, record_demos
+
+        results = record_demos(load_config(args.sim_config), _seeds(args.seeds), args.out,
+                               DemoOptions(noise_m=args.noise))
+        ok = sum(r.success for r in results)
+        print(f"recorded {len(results)} episodes into {args.out}: {ok} succeeded, "
+              f"{sum(r.dropped for r in results)} messages dropped")
+        return 0
+    from .reader import read_demos
+
+    demos = read_demos(args.paths, progress=True, keep=False)
+    print(json.dumps(demos.report(), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

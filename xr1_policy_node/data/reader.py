@@ -1,0 +1,262 @@
+"""Demonstration bags -> training samples (three views, instruction, state, H actions, mask).
+
+A sample is one ActionChunk of the recording: its actions are the H targets in the action
+layout, relative to its reference state (exactly the expert's command); the views are the
+camera frames nearest to the chunk's stamp (within `match_tol_s`), the state is the
+kinematics' `state_vector` of the reference joint positions, the instruction the last one
+published before the chunk.
+
+A recording that cannot be used is skipped with its reason (missing topics, a gap in a stream,
+a mismatched action layout, NaN, a failed episode, unreadable file); `read_demos` raises
+`DatasetError` when nothing usable is left. A truncated bag (crash) is used up to where it
+can be read.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from xr1_policy_node.kinematics.codec import ActionCodec
+from xr1_policy_node.kinematics.description import RobotDescription
+
+from .record import CAMERA_TOPICS, CHUNK_TOPIC, INSTRUCTION_TOPIC, MILESTONES_TOPIC
+
+DEFAULT_ROBOT = Path(__file__).resolve().parents[2] / "config/robots/xr1_bimanual/robot.yaml"
+REQUIRED_TOPICS = (*CAMERA_TOPICS.values(), INSTRUCTION_TOPIC, CHUNK_TOPIC)
+
+
+class DatasetError(ValueError):
+    """No usable demonstration, or a dataset that does not fit the model."""
+
+
+class BadRecording(ValueError):  # noqa: N818 - a reason, raised per recording and counted
+    """One recording cannot be used; the message is the reason."""
+
+
+@dataclass(frozen=True)
+class ReaderOptions:
+    match_tol_s: float = 0.05  # max |camera stamp - chunk stamp| for a sample's views
+    max_gap_s: float = 0.5  # a longer gap between consecutive chunks or frames skips the bag
+    require_success: bool = True  # skip episodes whose /sim/milestones says not placed
+    frame_stride: int = 1  # use every k-th chunk
+    min_samples: int = 5  # fewer usable samples than this skips the bag
+
+
+@dataclass
+class Episode:
+    """The usable samples of one recording (arrays share the sample axis N)."""
+
+    path: Path
+    instruction: str
+    images: dict[str, np.ndarray]  # cam -> (N, h, w, 3) uint8
+    states: np.ndarray  # (N, S) float32
+    actions: np.ndarray  # (N, H, D) float32
+    action_mask: np.ndarray  # (D,) bool, False where the layout masks a dimension
+    stamps: np.ndarray  # (N,) s
+    reference_q: np.ndarray  # (N, n) joint positions (joint_order)
+    unmatched: int = 0  # chunks dropped for lack of a camera frame near their stamp
+
+    def __len__(self) -> int:
+        return int(self.states.shape[0])
+
+
+@dataclass
+class Demos:
+    episodes: list[Episode]
+    skipped: dict[str, str] = field(default_factory=dict)  # path -> reason
+    kept_counts: list[int] = field(default_factory=list)  # samples per episode when keep=False
+
+    def report(self) -> dict[str, object]:
+        reasons = Counter(r.split(":")[0] for r in self.skipped.values())
+        counts = [len(e) for e in self.episodes] + self.kept_counts
+        return {"used": len(counts), "samples": sum(counts),
+                "skipped": len(self.skipped), "skip_reasons": dict(reasons),
+                "skipped_files": self.skipped}
+
+
+def _deserialize(data: bytes, type_name: str):
+    from rclpy.serialization import deserialize_message
+
+    from xr1_policy_node.recording.record_cli import _msg_class
+
+    return deserialize_message(data, _msg_class(type_name))
+
+
+def _check_gaps(name: str, stamps: np.ndarray, max_gap: float) -> None:
+    if stamps.size >= 2:
+        gaps = np.diff(np.sort(stamps))
+        if gaps.max() > max_gap:
+            i = int(np.argmax(gaps))
+            raise BadRecording(f"gap: {gaps[i]:.2f} s without {name} at t={np.sort(stamps)[i]:.2f} s "
+                               f"(max {max_gap} s)")
+
+
+def read_episode(path: Path | str, desc: RobotDescription, codec: ActionCodec,
+                 opt: ReaderOptions | None = None) -> Episode:
+    """One recording -> Episode; raises BadRecording with the reason."""
+    from xr1_msgs_py import MessageError, image_to_numpy, msg_to_chunk, stamp_to_sec
+    from xr1_policy_node.recording.reader import inspect, iter_messages
+
+    opt = opt or ReaderOptions()
+    path = Path(path)
+    try:
+        report = inspect(path)
+    except (OSError, ValueError) as e:
+        raise BadRecording(f"unreadable: {e}") from None
+    if report.message_count == 0:
+        raise BadRecording(f"unreadable: no readable messages ({report.describe()})")
+    raw: dict[str, list[tuple[str, int, bytes]]] = {}
+    for topic, type_name, log_ns, data in iter_messages(path):
+        raw.setdefault(topic, []).append((type_name, log_ns, data))
+    missing = [t for t in REQUIRED_TOPICS if not raw.get(t)]
+    if missing:
+        raise BadRecording(f"missing topics: {missing}")
+
+    if opt.require_success and raw.get(MILESTONES_TOPIC):
+        last = json.loads(_deserialize(raw[MILESTONES_TOPIC][-1][2], raw[MILESTONES_TOPIC][-1][0]).data)
+        if not last.get("placed", False):
+            raise BadRecording("failed episode: /sim/milestones says the cube was not placed")
+
+    instructions = [(ns, _deserialize(d, t).data) for t, ns, d in raw[INSTRUCTION_TOPIC]]
+    layout = desc.action_layout
+    dim = layout.entries[-1].stop
+
+    frames: dict[str, tuple[np.ndarray, list]] = {}
+    for cam, topic in CAMERA_TOPICS.items():
+        stamps, msgs = [], []
+        for t, _, d in raw[topic]:
+            msg = _deserialize(d, t)
+            stamps.append(stamp_to_sec(msg.header.stamp))
+            msgs.append(msg)
+        stamps_a = np.asarray(stamps)
+        _check_gaps(topic, stamps_a, opt.max_gap_s)
+        frames[cam] = (stamps_a, msgs)
+
+    chunks = []
+    for t, _, d in raw[CHUNK_TOPIC]:
+        try:
+            c = msg_to_chunk(_deserialize(d, t))
+        except MessageError as e:
+            reason = "NaN" if "non-finite" in str(e) else "bad chunk"
+            raise BadRecording(f"{reason}: {CHUNK_TOPIC}: {e}") from None
+        if c.layout_version != str(layout.version) or c.action_dim != dim:
+            raise BadRecording(
+                f"mismatched action layout: chunk has layout {c.layout_version!r} with D="
+                f"{c.action_dim}, the robot's is {layout.version!r} with D={dim}")
+        chunks.append(c)
+    _check_gaps(CHUNK_TOPIC, np.array([c.stamp for c in chunks]), opt.max_gap_s)
+    horizons = {c.horizon for c in chunks}
+    if len(horizons) != 1:
+        raise BadRecording(f"mismatched action layout: chunks of different horizons {sorted(horizons)}")
+
+    views: dict[str, list[np.ndarray]] = {cam: [] for cam in CAMERA_TOPICS}
+    states, actions, stamps, refs = [], [], [], []
+    unmatched = 0
+    for c in chunks[:: opt.frame_stride]:
+        picks = {}
+        for cam, (fs, msgs) in frames.items():
+            i = int(np.argmin(np.abs(fs - c.stamp)))
+            if abs(fs[i] - c.stamp) <= opt.match_tol_s:
+                picks[cam] = msgs[i]
+        if len(picks) != len(frames):
+            unmatched += 1
+            continue
+        q = _reference_q(c.reference, desc.joint_order)
+        if not np.all(np.isfinite(q)):
+            raise BadRecording(f"NaN: reference state of chunk {c.chunk_id}")
+        for cam, msg in picks.items():
+            try:
+                views[cam].append(image_to_numpy(msg, "rgb8"))
+            except MessageError as e:
+                raise BadRecording(f"bad image: {CAMERA_TOPICS[cam]}: {e}") from None
+        states.append(codec.state_vector(q))
+        actions.append(np.asarray(c.actions, dtype=np.float32))
+        stamps.append(c.stamp)
+        refs.append(q)
+    if len(states) < opt.min_samples:
+        raise BadRecording(f"gap: only {len(states)} chunks have camera frames within "
+                           f"{opt.match_tol_s} s (min {opt.min_samples})")
+    first = min(stamps)
+    before = [s for ns, s in instructions if ns <= first * 1e9 + 1e6] or [instructions[0][1]]
+    try:
+        images = {cam: np.stack(v) for cam, v in views.items()}
+    except ValueError as e:
+        raise BadRecording(f"bad image: frames of different sizes ({e})") from None
+    mask = np.ones(dim, dtype=bool)
+    for e in layout.entries:
+        if e.masked:
+            mask[e.slice] = False
+    return Episode(path, before[-1], images, np.asarray(states, np.float32),
+                   np.stack(actions), mask, np.asarray(stamps), np.asarray(refs), unmatched)
+
+
+def _reference_q(ref, joint_order: tuple[str, ...]) -> np.ndarray:
+    """The chunk's reference positions in the robot's joint order."""
+    missing = [j for j in joint_order if j not in ref.names]
+    if missing or ref.position is None:
+        raise BadRecording(f"bad reference state: lacks joints {missing or 'positions'}")
+    index = {n: i for i, n in enumerate(ref.names)}
+    return np.asarray(ref.position, dtype=np.float64)[[index[j] for j in joint_order]]
+
+
+def find_bags(paths: list[str | Path]) -> list[Path]:
+    """Bag directories under `paths` (a bag = a directory holding an .mcap file)."""
+    found: list[Path] = []
+    for p in map(Path, paths):
+        if not p.exists():
+            raise DatasetError(f"{p}: no such file or directory")
+        if p.is_file() or any(p.glob("*.mcap")):
+            found.append(p)
+        else:
+            found += sorted(d for d in p.iterdir() if d.is_dir() and any(d.glob("*.mcap")))
+    return found
+
+
+def iter_episodes(paths: list[str | Path], robot_yaml: str | Path = DEFAULT_ROBOT,
+                  opt: ReaderOptions | None = None, progress: bool = False):
+    """(bag, Episode or None, skip reason) for every bag under `paths`, one at a time."""
+    from tqdm import tqdm
+
+    desc = RobotDescription.load(robot_yaml)
+    codec = ActionCodec(desc)
+    bags = find_bags(paths)
+    if not bags:
+        raise DatasetError(f"no recordings (directories with an .mcap file) under {paths}")
+    for bag in tqdm(bags, desc="reading demos", unit="bag", disable=not progress):
+        try:
+            yield bag, read_episode(bag, desc, codec, opt), ""
+        except BadRecording as e:
+            yield bag, None, str(e)
+
+
+def no_usable(skipped: dict[str, str], paths: list[str | Path]) -> DatasetError:
+    reasons = "; ".join(f"{Path(k).name}: {v}" for k, v in list(skipped.items())[:5])
+    return DatasetError(f"no usable recording among {len(skipped)} under {paths}: {reasons}")
+
+
+def read_demos(paths: list[str | Path], robot_yaml: str | Path = DEFAULT_ROBOT,
+               opt: ReaderOptions | None = None, progress: bool = False,
+               keep: bool = True) -> Demos:
+    """Every bag under `paths`; bad ones skipped with their reason. DatasetError if none usable.
+
+    keep=False keeps only the counts (for inspecting many bags without holding their images).
+    """
+    demos = Demos([])
+    used = 0
+    for bag, episode, reason in iter_episodes(paths, robot_yaml, opt, progress):
+        if episode is None:
+            demos.skipped[str(bag)] = reason
+            continue
+        used += 1
+        if keep:
+            demos.episodes.append(episode)
+        else:
+            demos.kept_counts.append(len(episode))
+    if not used:
+        raise no_usable(demos.skipped, paths)
+    return demos

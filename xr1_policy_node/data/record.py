@@ -1,0 +1,328 @@
+"""Record scripted-expert demonstrations through the normal ROS topics into rosbag2 MCAP.
+
+One process, two rclpy nodes on one executor (real DDS, no mocks):
+  * `xr1_demo_driver` steps the MuJoCo sim core with the scripted expert and publishes what the
+    bridge publishes: the three camera Images, /joint_states, /clock, /instruction, /sim/task,
+    /sim/milestones, and the expert's chunks on /xr1/action_chunk (source "scripted_expert");
+  * `xr1_demo_recorder` subscribes to those topics raw, exactly like the `record` CLI, and
+    hands the CDR bytes to the crash-safe `EpisodeRecorder` (one bag per episode).
+The driver waits until the recorder has received each frame before stepping on (flow
+control), so recording runs faster than real time without losing best-effort images.
+
+The expert emits a chunk at every camera frame (one training sample each); every
+`exec_every`-th chunk is executed, optionally with a small constant EE offset (`noise_m`), so
+the data also shows the expert correcting from states slightly off its plan (DART-style).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sim_bridge.commands import TrajectoryPoint
+from sim_bridge.config import SimConfig
+from sim_bridge.robot import CAMERAS
+
+LAYOUT_VERSION = "1"
+EXPERT_SOURCE = "scripted_expert"
+# Topics a demonstration holds (the bridge's and the chunk topic); the reader requires them.
+CHUNK_TOPIC = "/xr1/action_chunk"
+JOINT_STATES_TOPIC = "/joint_states"
+INSTRUCTION_TOPIC = "/instruction"
+TASK_TOPIC = "/sim/task"
+MILESTONES_TOPIC = "/sim/milestones"
+CAMERA_TOPICS = {
+    "ego": "/camera/ego/image_raw",
+    "left_wrist": "/camera/left_wrist/image_raw",
+    "right_wrist": "/camera/right_wrist/image_raw",
+}
+
+
+@dataclass(frozen=True)
+class DemoOptions:
+    horizon: int = 30  # H, actions per chunk
+    step_dt: float = 1.0 / 30.0  # s between actions
+    exec_every: int = 5  # execute every k-th published chunk (5 frames at 15 Hz = 1/3 s)
+    noise_m: float = 0.005  # std of the constant EE offset added to executed chunks, m
+    settle_s: float = 0.5  # keep recording this long after success
+    extra_s: float = 2.0  # give up this long after the plan ends
+    frame_timeout_s: float = 10.0  # max wait for the recorder to receive one frame
+    max_frames: int = 0  # stop after this many camera frames (0: the whole episode)
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    path: Path
+    seed: int
+    target: str
+    success: bool
+    frames: int
+    sim_time: float
+    wall_time: float
+    dropped: int  # messages the recorder did not receive or could not write
+
+
+class DemoRecorder:
+    """Owns the sim, expert, renderer and the two nodes; `record(seed, out)` per episode."""
+
+    def __init__(self, cfg: SimConfig, options: DemoOptions | None = None) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        from sim_bridge.expert import ScriptedExpert
+        from sim_bridge.render import CameraRenderer
+        from sim_bridge.sim import SimCore
+        from xr1_policy_node.kinematics.chunk_solver import ChunkSolver
+
+        self.cfg = cfg
+        self.opt = options or DemoOptions()
+        self.sim = SimCore(cfg)
+        self.expert = ScriptedExpert(self.sim)
+        self.ik = ChunkSolver(self.expert.codec.desc)  # the IK the policy node runs
+        self.renderer = CameraRenderer(self.sim.model, cfg.camera_width, cfg.camera_height,
+                                       {k: cam for k, (cam, _) in CAMERAS.items()})
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.pub_node = rclpy.create_node("xr1_demo_driver", context=self.ctx)
+        self.rec_node = rclpy.create_node("xr1_demo_recorder", context=self.ctx)
+        self.exe = SingleThreadedExecutor(context=self.ctx)
+        self.exe.add_node(self.pub_node)
+        self.exe.add_node(self.rec_node)
+        self._make_publishers()
+        self._recorder = None
+        self._received: dict[str, int] = {}
+        self._make_subscriptions()
+        self._chunk_id = 0
+        self._rng = np.random.default_rng(0)
+        self.published: list[tuple[float, np.ndarray, np.ndarray]] = []  # (stamp, actions, ref q)
+
+    # --- ROS wiring ---------------------------------------------------------------------
+    def _make_publishers(self) -> None:
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import Image, JointState
+        from std_msgs.msg import String
+        from xr1_msgs.msg import ActionChunk
+
+        from xr1_msgs_py import CHUNK_QOS, CLOCK_QOS, INSTRUCTION_QOS, SENSOR_QOS
+
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        n = self.pub_node
+        self.pub_images = {k: n.create_publisher(Image, t, SENSOR_QOS) for k, t in CAMERA_TOPICS.items()}
+        self.pub_js = n.create_publisher(JointState, JOINT_STATES_TOPIC, SENSOR_QOS)
+        self.pub_clock = n.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.pub_instruction = n.create_publisher(String, INSTRUCTION_TOPIC, INSTRUCTION_QOS)
+        self.pub_chunk = n.create_publisher(ActionChunk, CHUNK_TOPIC, CHUNK_QOS)
+        self.pub_task = n.create_publisher(String, TASK_TOPIC, latched)
+        self.pub_milestones = n.create_publisher(String, MILESTONES_TOPIC, latched)
+
+    def _make_subscriptions(self) -> None:
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import Image, JointState
+        from std_msgs.msg import String
+        from xr1_msgs.msg import ActionChunk
+
+        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        best_effort = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.topics = {
+            **{t: ("sensor_msgs/msg/Image", Image, best_effort) for t in CAMERA_TOPICS.values()},
+            JOINT_STATES_TOPIC: ("sensor_msgs/msg/JointState", JointState, best_effort),
+            INSTRUCTION_TOPIC: ("std_msgs/msg/String", String, reliable),
+            CHUNK_TOPIC: ("xr1_msgs/msg/ActionChunk", ActionChunk, reliable),
+            TASK_TOPIC: ("std_msgs/msg/String", String, latched),
+            MILESTONES_TOPIC: ("std_msgs/msg/String", String, latched),
+        }
+        for topic, (type_name, cls, qos) in self.topics.items():
+            def callback(data, topic=topic, type_name=type_name) -> None:
+                self._received[topic] = self._received.get(topic, 0) + 1
+                if self._recorder is not None:
+                    self._recorder.write_serialized(topic, type_name, data, self._now_ns)
+            self.rec_node.create_subscription(cls, topic, callback, qos, raw=True)
+
+    def _wait_matched(self, timeout_s: float = 10.0) -> None:
+        """Wait until every publisher sees the recorder's subscription (discovery)."""
+        pubs = [*self.pub_images.values(), self.pub_js, self.pub_instruction, self.pub_chunk,
+                self.pub_task, self.pub_milestones]
+        deadline = time.monotonic() + timeout_s
+        while any(p.get_subscription_count() == 0 for p in pubs):
+            if time.monotonic() > deadline:
+                raise TimeoutError("demo recorder: subscriptions not matched within "
+                                   f"{timeout_s} s (DDS discovery)")
+            self.exe.spin_once(timeout_sec=0.02)
+
+    def _drain(self, quiet_s: float = 0.3, timeout_s: float = 5.0) -> None:
+        """Let late messages of the previous episode arrive (and be discarded) first."""
+        deadline = time.monotonic() + timeout_s
+        last, quiet_since = sum(self._received.values()), time.monotonic()
+        while time.monotonic() - quiet_since < quiet_s and time.monotonic() < deadline:
+            self.exe.spin_once(timeout_sec=0.02)
+            now = sum(self._received.values())
+            if now != last:
+                last, quiet_since = now, time.monotonic()
+
+    def _flush(self, expected: dict[str, int], timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while any(self._received.get(t, 0) < n for t, n in expected.items()):
+            if time.monotonic() > deadline:
+                return  # the gap stays in the recording; the reader reports it
+            self.exe.spin_once(timeout_sec=0.01)
+
+    # --- one episode ----------------------------------------------------------------------
+    def record(self, seed: int, out: Path | str, target: str | None = None) -> DemoResult:
+        from std_msgs.msg import String
+
+        from xr1_policy_node.recording import EpisodeRecorder
+
+        out = Path(out)
+        t_wall = time.monotonic()
+        self._wait_matched()
+        self._drain()
+        sim, opt = self.sim, self.opt
+        sim.episode_id = -1  # episode 0 of `seed`: the (seed, 0) stream, as a fresh bridge would
+        spec = sim.reset(seed, target)
+        self.expert.reset()
+        self._rng = np.random.default_rng([seed, 7])
+        self._received = {}
+        self.published = []
+        self._now_ns = int(sim.time * 1e9)
+        self._recorder = EpisodeRecorder(out, queue_size=8192, custom_data={
+            "xr1_demo_seed": str(seed), "xr1_demo_sim_config": json.dumps(_task_fields(self.cfg))})
+        expected: dict[str, int] = {}
+
+        def sent(topic: str) -> None:
+            expected[topic] = expected.get(topic, 0) + 1
+
+        self.pub_task.publish(String(data=spec.to_json()))
+        sent(TASK_TOPIC)
+        self.pub_instruction.publish(String(data=spec.instruction))
+        sent(INSTRUCTION_TOPIC)
+        self._flush(expected, opt.frame_timeout_s)
+
+        cam_period = 1.0 / self.cfg.camera_rate_hz
+        t0, next_frame, frame = sim.time, sim.time, 0
+        success_at: float | None = None
+        m = sim.task.milestones
+        while sim.time - t0 < self.expert.duration + opt.extra_s:
+            if opt.max_frames and frame >= opt.max_frames:
+                break
+            if sim.time + 1e-9 >= next_frame:
+                self._publish_frame(frame, spec.episode_id, sent)
+                self._flush(expected, opt.frame_timeout_s)
+                frame += 1
+                next_frame += cam_period
+            m = sim.step_control()
+            if m.placed and success_at is None:
+                success_at = sim.time
+            if success_at is not None and sim.time - success_at >= opt.settle_s:
+                break
+        self.pub_milestones.publish(String(data=m.to_json()))
+        sent(MILESTONES_TOPIC)
+        self._flush(expected, opt.frame_timeout_s)
+        missing = sum(max(0, n - self._received.get(t, 0)) for t, n in expected.items())
+        stats = self._recorder.close()
+        self._recorder = None
+        if stats.error:
+            raise RuntimeError(f"recording {out} failed: {stats.error}")
+        dropped = missing + stats.dropped_queue_full + stats.dropped_bad_message
+        return DemoResult(out, seed, spec.target, bool(m.placed), frame, sim.time - t0,
+                          time.monotonic() - t_wall, dropped)
+
+    def _publish_frame(self, frame: int, episode_id: int, sent) -> None:
+        from rosgraph_msgs.msg import Clock
+
+        from xr1_msgs_py import (
+            ActionChunkData,
+            JointArrays,
+            chunk_to_msg,
+            numpy_to_image,
+            numpy_to_joint_state,
+            sec_to_stamp,
+        )
+
+        sim, opt = self.sim, self.opt
+        now = sim.time
+        self._now_ns = int(round(now * 1e9))
+        self.pub_clock.publish(Clock(clock=sec_to_stamp(now)))
+        js = sim.joint_state()
+        self.pub_js.publish(numpy_to_joint_state(js.names, js.position, js.velocity, js.effort,
+                                                 stamp=js.stamp))
+        sent(JOINT_STATES_TOPIC)
+        for key, img in self.renderer.render(sim.snapshot()).items():
+            self.pub_images[key].publish(numpy_to_image(img, "rgb8", stamp=now,
+                                                        frame_id=CAMERAS[key][1]))
+            sent(CAMERA_TOPICS[key])
+        chunk = self.expert.chunk(opt.horizon, opt.step_dt)
+        ref = JointArrays(tuple(sim.index.joint_order), chunk.reference_q, stamp=now)
+        self.pub_chunk.publish(chunk_to_msg(ActionChunkData(
+            actions=chunk.actions, stamp=now, chunk_id=self._chunk_id, episode_id=episode_id,
+            step_dt=opt.step_dt, layout_version=LAYOUT_VERSION, reference=ref,
+            source=EXPERT_SOURCE)))
+        sent(CHUNK_TOPIC)
+        self.published.append((now, np.array(chunk.actions), np.array(chunk.reference_q)))
+        self._chunk_id += 1
+        if frame % opt.exec_every == 0:
+            self._execute(chunk.actions, chunk.reference_q)
+
+    def _execute(self, actions: np.ndarray, reference_q: np.ndarray) -> None:
+        """Send the chunk (plus a constant EE offset) to the sim's trajectory follower."""
+        sim, opt = self.sim, self.opt
+        acts = np.array(actions, dtype=np.float64)
+        if opt.noise_m > 0:
+            offset = self._rng.normal(0.0, opt.noise_m, size=3)
+            # the offset is in each arm's reference EE frame (the layout's 0:3 and 7:10 slices)
+            acts[:, 0:3] += offset
+            acts[:, 7:10] += offset
+        cols = np.flatnonzero(sim.index.position_mask)
+        names = list(sim.index.position_joints)
+        q = self.ik.solve(acts, reference_q, sim.joint_positions()).positions
+        points = [TrajectoryPoint(list(q[i, cols]), (), (), (i + 1) * opt.step_dt)
+                  for i in range(acts.shape[0])]
+        if sim.submit_trajectory(names, points) is None:
+            raise RuntimeError(f"expert trajectory rejected: {sim.rejections.last_reason}")
+
+    def close(self) -> None:
+        import rclpy
+
+        self.renderer.close()
+        self.exe.shutdown()
+        self.pub_node.destroy_node()
+        self.rec_node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def _task_fields(cfg: SimConfig) -> dict[str, float]:
+    names = ("cube_x_min", "cube_x_max", "cube_y_min", "cube_y_max", "cube_yaw_range",
+             "cube_min_separation", "bin_x", "bin_y", "bin_jitter")
+    return {n: getattr(cfg, n) for n in names}
+
+
+def record_demos(cfg: SimConfig, seeds: list[int], out_dir: Path | str,
+                 options: DemoOptions | None = None, progress: bool = True) -> list[DemoResult]:
+    """One bag per seed, `out_dir/demo_<seed>`; existing bags are kept (resumable)."""
+    from tqdm import tqdm
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rec = DemoRecorder(cfg, options)
+    results = []
+    try:
+        bar = tqdm(seeds, desc="demos", unit="ep", disable=not progress)
+        ok = 0
+        for seed in bar:
+            path = out_dir / f"demo_{seed:06d}"
+            if path.exists():
+                continue
+            r = rec.record(seed, path)
+            results.append(r)
+            ok += r.success
+            bar.set_postfix(success=f"{ok}/{len(results)}", wall=f"{r.wall_time:.1f}s")
+    finally:
+        rec.close()
+    return results

@@ -1,0 +1,299 @@
+"""Sim-in-the-loop evaluation: the sim bridge and the unchanged policy node as processes.
+
+One bridge and one node stay up; every episode is a `/sim/reset {"seed": s}` (the bridge
+draws the scene from (s, its episode counter) and republishes the instruction), then the run
+waits on `/sim/milestones` until the cube is placed or the episode time (sim s) runs out.
+Latencies come from the node's `/xr1/status` (inference p50/p99, observation-to-command p50).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+MILESTONES = ("reached", "grasped", "lifted", "placed")
+
+
+@dataclass(frozen=True)
+class EvalOptions:
+    checkpoint: str
+    sim_config: str = "checkpoints/sim_small.yaml"
+    node_config: str = "config/node.yaml"
+    seeds: tuple[int, ...] = tuple(range(20))
+    speed: float = 1.0  # sim s per wall s
+    episode_s: float = 25.0  # sim s per episode before it counts as failed
+    settle_s: float = 0.3  # sim s after `placed` before the next reset
+    startup_timeout_s: float = 180.0
+    torch_threads: int = 1  # OMP threads of the node's inference (2+ spin on a busy machine)
+    log_dir: str = "build/eval/logs"
+
+
+@dataclass
+class EpisodeOutcome:
+    seed: int
+    target: str
+    instruction: str
+    success: bool
+    milestones: dict[str, bool]
+    sim_time: float  # s from reset to success (or to the time limit)
+    status: dict[str, float] = field(default_factory=dict)  # node latencies at episode end
+
+
+class _Proc:
+    def __init__(self, name: str, args: list[str], log_dir: Path, env: dict[str, str]) -> None:
+        self.name = name
+        self.log = log_dir / f"{name}.log"
+        self._f = open(self.log, "w")  # noqa: SIM115 - open as long as the process runs
+        self.p = subprocess.Popen(args, cwd=ROOT, stdout=self._f, stderr=subprocess.STDOUT, env=env)
+
+    def alive(self) -> bool:
+        return self.p.poll() is None
+
+    def tail(self, n: int = 3000) -> str:
+        try:
+            return self.log.read_text()[-n:]
+        except OSError:
+            return ""
+
+    def stop(self) -> None:
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGINT)
+            try:
+                self.p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait(timeout=10)
+        self._f.close()
+
+
+class _Monitor:
+    """rclpy listener for /sim/task, /sim/milestones, /clock, /xr1/status; publishes resets."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import String
+        from xr1_msgs.msg import PolicyStatus
+
+        from xr1_msgs_py import CLOCK_QOS, INSTRUCTION_QOS, STATUS_QOS
+
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("xr1_eval", context=self.ctx)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.lock = threading.Lock()
+        self.task: dict = {}
+        self.milestones: dict = {}
+        self.clock = 0.0
+        self.status = None
+        n = self.node
+        n.create_subscription(String, "/sim/task", lambda m: self._set("task", json.loads(m.data)), latched)
+        n.create_subscription(String, "/sim/milestones",
+                              lambda m: self._set("milestones", json.loads(m.data)), latched)
+        n.create_subscription(Clock, "/clock",
+                              lambda m: self._set("clock", m.clock.sec + m.clock.nanosec * 1e-9), CLOCK_QOS)
+        n.create_subscription(PolicyStatus, "/xr1/status", lambda m: self._set("status", m), STATUS_QOS)
+        self.pub_reset = n.create_publisher(String, "/sim/reset", 10)
+        self.pub_instruction = n.create_publisher(String, "/instruction", INSTRUCTION_QOS)
+        self._String = String
+        self.exe = SingleThreadedExecutor(context=self.ctx)
+        self.exe.add_node(n)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _set(self, name: str, value: object) -> None:
+        with self.lock:
+            setattr(self, name, value)
+
+    def get(self, name: str):
+        with self.lock:
+            return getattr(self, name)
+
+    def _spin(self) -> None:
+        while self.ctx.ok():
+            try:
+                self.exe.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - shutdown races end the spin thread
+                return
+
+    def reset(self, seed: int) -> None:
+        self.pub_reset.publish(self._String(data=json.dumps({"seed": seed})))
+
+    def instruct(self, text: str) -> None:
+        self.pub_instruction.publish(self._String(data=text))
+
+    def close(self) -> None:
+        import rclpy
+
+        self.exe.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+        self.thread.join(timeout=2)
+
+
+def _wait(pred, timeout_s: float, what: str, procs: list[_Proc]) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not pred():
+        for p in procs:
+            if not p.alive():
+                raise RuntimeError(f"{p.name} exited while waiting for {what}:\n{p.tail()}")
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+        time.sleep(0.05)
+
+
+def _status_dict(s) -> dict[str, float]:
+    if s is None:
+        return {}
+    return {k: float(getattr(s, k)) for k in (
+        "inference_latency_p50", "inference_latency_p99", "end_to_end_latency_p50",
+        "end_to_end_latency_p99", "preprocess_latency_p50", "chunks_received", "chunks_dropped",
+        "actions_dropped", "clamps_total")} | {"mode": s.mode_name}
+
+
+def evaluate(opt: EvalOptions, progress: bool = True) -> list[EpisodeOutcome]:
+    log_dir = ROOT / opt.log_dir
+    log_dir.mkdir(parents=True, exist_ok=True)
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": str(opt.torch_threads)}
+    py = sys.executable
+    bridge = _Proc("bridge", [py, "-m", "sim_bridge", "--config", opt.sim_config,
+                              "--seed", str(opt.seeds[0]), "--speed", str(opt.speed)], log_dir, env)
+    node = _Proc("node", [py, "-m", "xr1_policy_node", "--config", opt.node_config,
+                          "--checkpoint", str(opt.checkpoint)], log_dir, env)
+    procs = [bridge, node]
+    mon = _Monitor()
+    outcomes: list[EpisodeOutcome] = []
+    try:
+        _wait(lambda: mon.get("task") and mon.get("status") is not None, opt.startup_timeout_s,
+              "the bridge's /sim/task and the node's /xr1/status", procs)
+        for seed in opt.seeds:
+            outcomes.append(_episode(mon, seed, opt, procs))
+            o = outcomes[-1]
+            if progress:
+                reached = [m for m in MILESTONES if o.milestones.get(m)]
+                print(f"[eval] seed {seed:3d} {o.target:5s} {'SUCCESS' if o.success else 'fail   '} "
+                      f"{o.sim_time:5.1f} s  milestones {reached}  inference p50 "
+                      f"{1e3 * o.status.get('inference_latency_p50', float('nan')):.0f} ms",
+                      flush=True)
+    finally:
+        mon.close()
+        for p in reversed(procs):
+            p.stop()
+    return outcomes
+
+
+def _episode(mon: _Monitor, seed: int, opt: EvalOptions, procs: list[_Proc]) -> EpisodeOutcome:
+    before = mon.get("task").get("episode_id", -1)
+    mon.reset(seed)
+    _wait(lambda: mon.get("task").get("episode_id", -1) != before, 30.0, f"reset to seed {seed}", procs)
+    task = mon.get("task")
+    # The sim clock restarts with the episode; the node resyncs on that jump and may miss the
+    # bridge's own instruction while it does, so the instruction is sent again shortly after.
+    time.sleep(0.3)
+    t0 = mon.get("clock")
+    start_wall = time.monotonic()
+    _wait(lambda: mon.get("clock") - t0 >= 0.3, 30.0, "sim time after reset", procs)
+    mon.instruct(task["instruction"])
+    placed_at = None
+    while True:
+        now = mon.get("clock") - t0
+        ms = mon.get("milestones")
+        if ms.get("placed") and placed_at is None:
+            placed_at = now
+        if placed_at is not None and now - placed_at >= opt.settle_s:
+            break
+        if now >= opt.episode_s:
+            break
+        for p in procs:
+            if not p.alive():
+                raise RuntimeError(f"{p.name} exited during seed {seed}:\n{p.tail()}")
+        if time.monotonic() - start_wall > 4 * opt.episode_s / max(opt.speed, 0.05) + 60:
+            raise TimeoutError(f"seed {seed}: the sim clock stalled at {now:.1f} s")
+        time.sleep(0.05)
+    ms = mon.get("milestones")
+    return EpisodeOutcome(seed, task.get("target", "?"), task.get("instruction", ""),
+                          bool(ms.get("placed")), {m: bool(ms.get(m)) for m in MILESTONES},
+                          placed_at if placed_at is not None else mon.get("clock") - t0,
+                          _status_dict(mon.get("status")))
+
+
+def summarise(outcomes: list[EpisodeOutcome]) -> dict[str, object]:
+    n = max(1, len(outcomes))
+    lat = [o.status for o in outcomes if o.status]
+    last = lat[-1] if lat else {}
+    succ = [o.sim_time for o in outcomes if o.success]
+    return {
+        "episodes": len(outcomes),
+        "success_rate": sum(o.success for o in outcomes) / n,
+        "progress": {m: sum(o.milestones[m] for o in outcomes) / n for m in MILESTONES},
+        "mean_time_to_success_s": sum(succ) / len(succ) if succ else None,
+        "inference_latency_p50_ms": 1e3 * last.get("inference_latency_p50", float("nan")),
+        "inference_latency_p99_ms": 1e3 * last.get("inference_latency_p99", float("nan")),
+        "end_to_end_latency_p50_ms": 1e3 * last.get("end_to_end_latency_p50", float("nan")),
+        "end_to_end_latency_p99_ms": 1e3 * last.get("end_to_end_latency_p99", float("nan")),
+        "by_target": {t: sum(o.success for o in outcomes if o.target == t)
+                      / max(1, sum(o.target == t for o in outcomes)) for t in ("red", "green")},
+    }
+
+
+def table(outcomes: list[EpisodeOutcome], summary: dict) -> str:
+    lines = ["| seed | target | success | " + " | ".join(MILESTONES) + " | sim s |",
+             "|---|---|---|" + "---|" * len(MILESTONES) + "---|"]
+    for o in outcomes:
+        marks = " | ".join("x" if o.milestones[m] else "" for m in MILESTONES)
+        lines.append(f"| {o.seed} | {o.target} | {'yes' if o.success else 'no'} | {marks} | {o.sim_time:.1f} |")
+    p = summary["progress"]
+    lines.append(f"| **all {summary['episodes']}** | | **{100 * summary['success_rate']:.0f}%** | "
+                 + " | ".join(f"{100 * p[m]:.0f}%" for m in MILESTONES) + " | |")
+    lines.append("")
+    lines.append(f"inference latency p50 {summary['inference_latency_p50_ms']:.0f} ms, p99 "
+                 f"{summary['inference_latency_p99_ms']:.0f} ms; observation-to-command p50 "
+                 f"{summary['end_to_end_latency_p50_ms']:.0f} ms, p99 "
+                 f"{summary['end_to_end_latency_p99_ms']:.0f} ms (node's rolling window)")
+    return "\n".join(lines)
+
+
+def plot(outcomes: list[EpisodeOutcome], summary: dict, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    p = summary["progress"]
+    ax[0].bar(MILESTONES, [100 * p[m] for m in MILESTONES], color="tab:blue")
+    ax[0].set_ylim(0, 100)
+    ax[0].set_ylabel("% of episodes")
+    ax[0].set_title(f"milestones, {summary['episodes']} episodes "
+                    f"(success {100 * summary['success_rate']:.0f}%)")
+    colors = ["tab:green" if o.success else "tab:red" for o in outcomes]
+    ax[1].bar([str(o.seed) for o in outcomes], [o.sim_time for o in outcomes], color=colors)
+    ax[1].set_xlabel("seed (green: success)")
+    ax[1].set_ylabel("sim s to success / limit")
+    ax[1].tick_params(axis="x", labelsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def write_outputs(outcomes: list[EpisodeOutcome], out: Path | str) -> dict:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarise(outcomes)
+    (out / "eval.json").write_text(json.dumps(
+        {"summary": summary, "episodes": [asdict(o) for o in outcomes]}, indent=1))
+    (out / "eval.md").write_text(table(outcomes, summary) + "\n")
+    plot(outcomes, summary, out / "eval.png")
+    return summary

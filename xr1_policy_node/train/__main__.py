@@ -1,0 +1,152 @@
+"""`python -m xr1_policy_node.train --data BAGS... --init PRESET|CKPT --out DIR [...]`.
+
+Fine-tunes a policy on demonstration bags: from a random init of a preset (`xr1-small`, or any
+model preset whose state/action dims fit the robot) or from a checkpoint directory (a user's
+real one). Norm stats are computed from the training episodes and stored with every saved
+checkpoint. Re-running the same command in the same --out resumes from `DIR/last`.
+Outputs: DIR/last (resumable checkpoint), DIR/loss.png, DIR/history.json, and --export DIR
+(the plain policy checkpoint, loadable by `Policy.from_checkpoint` and the node).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+POLICY_FILES = ("config.json", "model.safetensors", "norm_stats.safetensors", "tokenizer.json",
+                "tokenizer_config.json")
+
+
+def _config_for(init: str, seed: int, out: Path):
+    """(model config, a function making the init checkpoint once the instructions are known)."""
+    from xr1_policy_node.model.checkpoint import init_checkpoint, load_config
+    from xr1_policy_node.model.presets import PRESETS, get_preset
+
+    from .preset import PRESET_NAME, init_small_checkpoint, small_config
+
+    if init == PRESET_NAME:
+        return small_config(vocab_size=1), lambda instr: init_small_checkpoint(out / "init", seed, instr)
+    if init in PRESETS:
+        cfg = get_preset(init)
+        return cfg, lambda instr: init_checkpoint(cfg, seed, out / "init")
+    path = Path(init)
+    return load_config(path), lambda instr: path
+
+
+def load_data(args: argparse.Namespace, cfg):
+    from xr1_policy_node.data.dataset import arrays_from_bags, load_cache, save_cache
+    from xr1_policy_node.data.reader import ReaderOptions
+
+    cache = Path(args.cache) if args.cache else None
+    key = {"data": [str(Path(p).resolve()) for p in args.data], "max_pixels": cfg.max_pixels,
+           "min_pixels": cfg.min_pixels, "frame_stride": args.frame_stride}
+    if cache is not None and (cache / "index.json").is_file():
+        arrays, meta = load_cache(cache)
+        if meta.get("key") == key:
+            print(f"[train] data from cache {cache}: {len(arrays)} samples, "
+                  f"{len(arrays.instructions)} episodes", flush=True)
+            return arrays
+        print(f"[train] cache {cache} was built from other data/sizes; rebuilding", flush=True)
+        shutil.rmtree(cache)
+    t0 = time.monotonic()
+    arrays, skipped = arrays_from_bags(args.data, cfg, ReaderOptions(frame_stride=args.frame_stride),
+                                       progress=True)
+    print(f"[train] {len(arrays.instructions)} recordings used ({len(arrays)} samples), "
+          f"{len(skipped)} skipped, in {time.monotonic() - t0:.0f} s", flush=True)
+    for bag, reason in skipped.items():
+        print(f"[train]   skipped {bag}: {reason}", flush=True)
+    if cache is not None:
+        save_cache(arrays, cache, {"key": key, "skipped": skipped})
+        arrays, _ = load_cache(cache)  # memory-mapped views
+    return arrays
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m xr1_policy_node.train", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", nargs="+", required=True, help="bag directories (or folders of them)")
+    p.add_argument("--init", required=True, help="preset name (random init) or checkpoint directory")
+    p.add_argument("--out", required=True, help="training directory (resumes when it has last/)")
+    p.add_argument("--export", default=None, help="copy the final policy checkpoint here")
+    p.add_argument("--cache", default=None, help="dataset cache directory (.npy, reused)")
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--batch-size", type=int, default=16)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--warmup", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--ckpt-every", type=int, default=200)
+    p.add_argument("--val-every", type=int, default=200)
+    p.add_argument("--val-episodes", type=int, default=4, help="held-out episodes for validation")
+    p.add_argument("--frame-stride", type=int, default=1, help="use every k-th chunk of a bag")
+    p.add_argument("--max-minutes", type=float, default=0.0, help="wall-time budget (0 = none)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads (1: OpenMP spin-waits make 2+ threads 10x slower on a shared machine)")
+    p.add_argument("--no-prefix", action="store_true",
+                   help="train without clean committed prefixes (default: on, p=0.5, 1..6)")
+    args = p.parse_args(argv)
+
+    from xr1_policy_node.data.dataset import norm_stats
+
+    from .loop import FineTuner, TrainOptions
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg, make_init = _config_for(args.init, args.seed, out)
+    arrays = load_data(args, cfg)
+    episodes = np.arange(len(arrays.instructions))
+    n_val = min(args.val_episodes, max(0, len(episodes) - 1))
+    val_eps, train_eps = episodes[len(episodes) - n_val:], episodes[: len(episodes) - n_val]
+    train_idx, val_idx = arrays.subset(train_eps), arrays.subset(val_eps)
+    norm = norm_stats(arrays.states[train_idx], arrays.actions[train_idx])
+    init = out / "init" if (out / "init" / "config.json").is_file() else make_init(arrays.instructions)
+    if args.no_prefix:
+        init = _without_prefix(init, out)
+    opt = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr, warmup=args.warmup,
+                       seed=args.seed, ckpt_every=args.ckpt_every, val_every=args.val_every,
+                       max_minutes=args.max_minutes, threads=args.threads)
+    tuner = FineTuner(init, arrays, train_idx, val_idx, norm, out, opt)
+    print(f"[train] {len(train_idx)} train / {len(val_idx)} val samples; model {tuner.model.cfg.name}, "
+          f"{sum(t.numel() for t in tuner.model.parameters()):,} parameters; "
+          f"prefix training p={tuner.model.cfg.prefix_prob} up to {tuner.model.cfg.max_prefix}",
+          flush=True)
+    last = tuner.run()
+    tuner.write_report()
+    final = tuner.history[-1] if tuner.history else {}
+    summary = {"step": tuner.step, "checkpoint": str(last), "loss": final.get("total"),
+               "val_mse": next((h["val_mse"] for h in reversed(tuner.history) if "val_mse" in h), None)}
+    if args.export:
+        export(last, Path(args.export), out)
+        summary["export"] = args.export
+    print(json.dumps(summary), flush=True)
+    return 0
+
+
+def _without_prefix(init: Path, out: Path) -> Path:
+    """A copy of the init checkpoint whose config has prefix training off."""
+    dst = out / "init_noprefix"
+    if not dst.exists():
+        shutil.copytree(init, dst)
+        doc = json.loads((dst / "config.json").read_text())
+        doc["config"]["prefix_prob"] = 0.0
+        (dst / "config.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    return dst
+
+
+def export(last: Path, dst: Path, out: Path) -> None:
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in POLICY_FILES:
+        if (last / name).exists():
+            shutil.copy2(last / name, dst / name)
+    for name in ("loss.png",):
+        if (out / name).exists():
+            shutil.copy2(out / name, dst / name)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

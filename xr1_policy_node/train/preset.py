@@ -1,0 +1,94 @@
+"""`xr1-small`: a preset derived from `tiny` that learns the sim task on 2 CPU cores.
+
+What changes against `tiny`, and why:
+  * state_dim 38: the robot's state layout (robot.yaml state_layout), not tiny's 32;
+  * views of 64x64 (max_pixels): 4 tokens per view after the 2x2 merge; the cubes stay a few
+    pixels wide in the ego view and large in the wrist views;
+  * a word-level vocabulary of a few dozen tokens instead of Qwen3's 151,936 rows: the
+    embedding would otherwise be 97% of the parameters and 39 MB of the checkpoint. The
+    tokenizer.json in the checkpoint carries the vocabulary, and the config's special-token ids
+    (image/vision start/end/video) point into it, so the unchanged loader and Preprocessor
+    accept it (they look the special tokens up by name and check the ids agree). Unknown words
+    map to a plain (non-special) `<unk>` token;
+  * a DiT of width 64 and a vision tower of width 64 (tiny: 32), still under 1 M parameters.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from xr1_policy_node.model.config import ChoiceConfig, DiTConfig, XR1Config
+from xr1_policy_node.model.presets import tiny
+
+PRESET_NAME = "xr1-small"
+IMAGE_SIDE = 64
+SPECIAL_TOKENS = ("<|endoftext|>", "<|im_start|>", "<|im_end|>", "<|vision_start|>",
+                  "<|vision_end|>", "<|image_pad|>", "<|video_pad|>")
+UNK = "<unk>"
+# The prompt template's words (model/prompt.py) and a task vocabulary; lower-cased.
+TEMPLATE_TEXT = ("user The following observations are captured from multiple views. # Ego View "
+                 "# Left-Wrist View # Right-Wrist View Generate robot actions for the task: "
+                 "/no_cot assistant <cot></cot>")
+TASK_WORDS = ("put pick place move grab take lift drop the a an in into on onto to up and it "
+              "of from red green blue yellow cube block box object bin basket tray left right "
+              "please then , . ! ? ' -")
+
+
+def words_of(text: str) -> list[str]:
+    """The word-level pre-tokenisation the tokenizer applies (lower-cased \\w+ | punctuation)."""
+    return re.findall(r"\w+|[^\w\s]+", text.lower())
+
+
+def build_tokenizer(extra_text: str = ""):
+    """A word-level tokenizer: special tokens first (ids 0..6), then `<unk>`, then the words."""
+    from tokenizers import Regex, Tokenizer, decoders, models, normalizers, pre_tokenizers
+    from transformers import PreTrainedTokenizerFast
+
+    vocab: dict[str, int] = {}
+    for tok in (*SPECIAL_TOKENS, UNK):
+        vocab[tok] = len(vocab)
+    for w in words_of(f"{TEMPLATE_TEXT} {TASK_WORDS} {extra_text}"):
+        vocab.setdefault(w, len(vocab))
+    tk = Tokenizer(models.WordLevel(vocab, unk_token=UNK))
+    tk.normalizer = normalizers.Lowercase()
+    tk.pre_tokenizer = pre_tokenizers.Split(Regex(r"\w+|[^\w\s]+"), behavior="isolated")
+    tk.pre_tokenizer = pre_tokenizers.Sequence([pre_tokenizers.WhitespaceSplit(), tk.pre_tokenizer])
+    tk.decoder = decoders.WordPiece()  # joins words with spaces
+    tk.add_special_tokens(list(SPECIAL_TOKENS))
+    return PreTrainedTokenizerFast(tokenizer_object=tk)
+
+
+def small_config(vocab_size: int) -> XR1Config:
+    base = tiny()
+    text = dict(base.vlm["text_config"], vocab_size=vocab_size)
+    vision = dict(base.vlm["vision_config"], hidden_size=64, intermediate_size=128, num_heads=4)
+    ids = {name: SPECIAL_TOKENS.index(tok) for name, tok in (
+        ("image_token_id", "<|image_pad|>"), ("video_token_id", "<|video_pad|>"),
+        ("vision_start_token_id", "<|vision_start|>"), ("vision_end_token_id", "<|vision_end|>"))}
+    return base.replace(
+        name=PRESET_NAME,
+        vlm={**base.vlm, "text_config": text, "vision_config": vision, **ids},
+        dit=DiTConfig(hidden_size=64, intermediate_size=256, num_attention_heads=4,
+                      time_freq_dim=64, cond_dim=64),
+        choice=ChoiceConfig(num_candidates=4),
+        state_dim=38,
+        min_pixels=32 * 32,
+        max_pixels=IMAGE_SIDE * IMAGE_SIDE,
+    )
+
+
+def init_small_checkpoint(out: Path | str, seed: int, instructions: list[str] = ()) -> Path:
+    """A random-initialised `xr1-small` checkpoint whose vocabulary covers `instructions`."""
+    import torch
+
+    from xr1_policy_node.model.checkpoint import save_checkpoint
+    from xr1_policy_node.model.modeling import TORCH_DTYPES, XR1Model
+    from xr1_policy_node.model.norm import NormStats
+
+    tok = build_tokenizer(" ".join(instructions))
+    cfg = small_config(vocab_size=len(tok))
+    torch.manual_seed(seed)
+    model = XR1Model(cfg).to(TORCH_DTYPES[cfg.dtype])
+    norm = NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
+    return save_checkpoint(out, model, norm, tok)
