@@ -5,7 +5,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup demo test bench lint msgs clean
+.PHONY: setup demo test bench lint msgs clean train-small eval
 
 setup:            ## create .venv, install everything, build xr1_msgs (quick when done)
 	@bash scripts/setup.sh
@@ -21,6 +21,15 @@ test: setup       ## the whole test suite (what CI runs)
 
 bench: setup      ## benchmark figures and ratios; also writes bench/results.json
 	$(PY) -m bench
+
+train-small: setup  ## record expert demos, train xr1-small from scratch (~45 min, 2 cores) -> checkpoints/xr1-small
+	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_small.yaml --seeds 1000:1082 --out build/demos
+	$(PY) -m xr1_policy_node.train --data build/demos --init xr1-small --out build/train_small/run \
+	  --cache build/train_small/cache --steps 2500 --batch-size 16 --lr 1e-3 --seed 0 \
+	  --ckpt-every 250 --val-every 250 --val-episodes 4 --max-minutes 44 --export checkpoints/xr1-small
+
+eval: setup       ## 20 held-out seeds, sim in the loop, with the committed checkpoint -> build/eval
+	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --out build/eval
 
 lint: setup
 	$(VENV)/bin/ruff check .

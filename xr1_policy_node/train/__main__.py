@@ -45,7 +45,8 @@ def load_data(args: argparse.Namespace, cfg):
 
     cache = Path(args.cache) if args.cache else None
     key = {"data": [str(Path(p).resolve()) for p in args.data], "max_pixels": cfg.max_pixels,
-           "min_pixels": cfg.min_pixels, "frame_stride": args.frame_stride}
+           "min_pixels": cfg.min_pixels, "frame_stride": args.frame_stride,
+           "include_failed": args.include_failed}
     if cache is not None and (cache / "index.json").is_file():
         arrays, meta = load_cache(cache)
         if meta.get("key") == key:
@@ -55,8 +56,8 @@ def load_data(args: argparse.Namespace, cfg):
         print(f"[train] cache {cache} was built from other data/sizes; rebuilding", flush=True)
         shutil.rmtree(cache)
     t0 = time.monotonic()
-    arrays, skipped = arrays_from_bags(args.data, cfg, ReaderOptions(frame_stride=args.frame_stride),
-                                       progress=True)
+    reader = ReaderOptions(frame_stride=args.frame_stride, require_success=not args.include_failed)
+    arrays, skipped = arrays_from_bags(args.data, cfg, reader, progress=True)
     print(f"[train] {len(arrays.instructions)} recordings used ({len(arrays)} samples), "
           f"{len(skipped)} skipped, in {time.monotonic() - t0:.0f} s", flush=True)
     for bag, reason in skipped.items():
@@ -87,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-minutes", type=float, default=0.0, help="wall-time budget (0 = none)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (1: OpenMP spin-waits make 2+ threads 10x slower on a shared machine)")
+    p.add_argument("--include-failed", action="store_true",
+                   help="also train on episodes whose /sim/milestones says not placed")
     p.add_argument("--no-prefix", action="store_true",
                    help="train without clean committed prefixes (default: on, p=0.5, 1..6)")
     args = p.parse_args(argv)

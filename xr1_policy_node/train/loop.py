@@ -141,14 +141,16 @@ class FineTuner:
         return float(torch.cat(errs).mean())
 
     # --- the loop ------------------------------------------------------------------------
-    def run(self, progress: bool = True) -> Path:
+    def run(self, progress: bool = True, until: int | None = None) -> Path:
+        """Train to `opt.steps`. until: stop after that step as if killed (no extra save)."""
         from tqdm import tqdm
 
         opt = self.opt
+        stop = opt.steps if until is None else min(until, opt.steps)
         t_start = time.monotonic()
         bar = tqdm(total=opt.steps, initial=self.step, desc="train", unit="step",
                    disable=not progress, mininterval=2.0)
-        while self.step < opt.steps:
+        while self.step < stop:
             for group in self.trainer.opt.param_groups:
                 group["lr"] = lr_at(self.step, opt)
             idx = self.sampler.choice(self.train_idx, size=opt.batch_size, replace=True)
