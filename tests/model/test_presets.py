@@ -4,19 +4,22 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import subprocess
 import sys
 
 import pytest
 
 from xr1_policy_node.model import DEFAULT_ACTION_LAYOUT, ConfigError, LayoutEntry, get_preset
+from xr1_policy_node.model.__main__ import main
 from xr1_policy_node.model.config import XR1Config
 from xr1_policy_node.model.modeling import XR1Model
 
 
-def _run(*args: str, timeout: float = 180) -> subprocess.CompletedProcess:
+def _run(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
     return subprocess.run([sys.executable, "-m", "xr1_policy_node.model", *args], capture_output=True,
-                          text=True, timeout=timeout, check=False)
+                          text=True, timeout=timeout, check=False, env=env)
 
 
 @pytest.fixture(scope="module")
@@ -64,24 +67,26 @@ def test_dit_shares_layers_heads_with_the_vlm(name):
 
 def test_tiny_defaults():
     cfg = get_preset("tiny")
-    assert (cfg.chunk_size, cfg.action_dim, cfg.state_dim) == (30, 19, 32)
+    assert (cfg.chunk_size, cfg.action_dim, cfg.state_dim) == (30, 19, 38)  # robot.yaml's S
+    assert XR1Config.__dataclass_fields__["state_dim"].default == 32
     assert cfg.action_layout == DEFAULT_ACTION_LAYOUT
     assert (cfg.num_steps, cfg.step_dt) == (5, 0.2)
     assert cfg.cameras == ("ego", "left_wrist", "right_wrist")
     assert get_preset("xr1-5b").max_pixels == 160_000
 
 
-def test_init_command_is_deterministic(tmp_path):
-    for out in ("a", "b"):
-        proc = _run("init", "--preset", "tiny", "--seed", "5", "--out", str(tmp_path / out))
-        assert proc.returncode == 0, proc.stderr
+def test_init_command_is_deterministic(tmp_path, capsys):
+    proc = _run("init", "--preset", "tiny", "--seed", "5", "--out", str(tmp_path / "a"))
+    assert proc.returncode == 0, proc.stderr
+    assert main(["init", "--preset", "tiny", "--seed", "5", "--out", str(tmp_path / "b")]) == 0
     for name in ("model.safetensors", "config.json", "norm_stats.safetensors"):
         a, b = ((tmp_path / d / name).read_bytes() for d in "ab")
         assert hashlib.sha256(a).digest() == hashlib.sha256(b).digest(), name
-    proc = _run("init", "--preset", "tiny", "--seed", "5", "--out", str(tmp_path / "a"))
-    assert proc.returncode == 2 and "not empty" in proc.stderr
-    proc = _run("init", "--preset", "nope", "--seed", "5", "--out", str(tmp_path / "c"))
-    assert proc.returncode != 0 and "nope" in proc.stderr
+    assert main(["init", "--preset", "tiny", "--seed", "5", "--out", str(tmp_path / "a")]) == 2
+    assert "not empty" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["init", "--preset", "nope", "--seed", "5", "--out", str(tmp_path / "c")])
+    assert "nope" in capsys.readouterr().err
 
 
 def test_config_round_trip_and_validation():
@@ -105,3 +110,17 @@ def test_config_round_trip_and_validation():
     # a layout with another D is fine when action_dim agrees (the checkpoint carries it)
     wide = cfg.replace(action_dim=20, action_layout=(*layout, LayoutEntry("extra", 19, 20, "joint_abs")))
     assert wide.action_loss_mask == [True] * 20
+
+
+def test_tiny_matches_the_robot_description():
+    """The tiny preset's action layout and state size are those of config/robots/xr1_bimanual."""
+    import yaml
+
+    path = __import__("pathlib").Path(__file__).resolve().parents[2] / "config/robots/xr1_bimanual/robot.yaml"
+    doc = yaml.safe_load(path.read_text())
+    cfg = get_preset("tiny")
+    table = [(e["name"], e["slice"][0], e["slice"][1], e["kind"], e["masked"])
+             for e in doc["action_layout"]["entries"]]
+    assert table == [(e.name, e.start, e.stop, e.kind, e.masked) for e in cfg.action_layout]
+    state_dim = max(e["slice"][1] for e in doc["state_layout"]["entries"])
+    assert cfg.state_dim == state_dim

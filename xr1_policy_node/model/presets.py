@@ -72,6 +72,9 @@ def tiny() -> XR1Config:
         dit=DiTConfig(hidden_size=32, intermediate_size=128, num_attention_heads=2,
                       time_freq_dim=32, cond_dim=32),
         choice=ChoiceConfig(num_candidates=4),
+        # The state vector of config/robots/xr1_bimanual (state_layout v1, S = 38), so the sim
+        # bridge and node can run a tiny checkpoint directly. XR1Config's default stays 32.
+        state_dim=38,
         # 224x224 views stay 224x224 (a multiple of 32): 49 tokens each.
         min_pixels=32 * 32,
         max_pixels=224 * 224,
