@@ -28,7 +28,7 @@ from xr1_msgs_py.chunk import ActionChunkData, chunk_to_msg, msg_to_chunk
 from xr1_msgs_py.errors import MessageError
 from xr1_msgs_py.image import image_to_numpy
 from xr1_msgs_py.joint_state import JointArrays, joint_state_to_numpy
-from xr1_msgs_py.stamps import stamp_to_sec
+from xr1_msgs_py.stamps import sec_to_stamp, stamp_to_sec
 from xr1_policy_node.runtime.config import NodeConfig
 from xr1_policy_node.runtime.controller import Command, Controller, ExternalChunk
 from xr1_policy_node.runtime.jobs import PolicySpec
@@ -213,6 +213,10 @@ class PolicyNode(Node):
         if self.cfg.dry_run or self._traj_pub is None:
             return
         traj = JointTrajectory()
+        if self.cfg.time_base == "stamp":
+            # Node and robot share a clock (sim time, or synced): the command is stamped with
+            # the tick it was computed at (JTC: start time). Otherwise 0 = "start now".
+            traj.header.stamp = sec_to_stamp(cmd.stamp)
         traj.joint_names = self._pos_names
         point = JointTrajectoryPoint()
         point.positions = cmd.positions[self._pidx].tolist()

@@ -120,9 +120,10 @@ class Probe:
 
     def _on_traj(self, m) -> None:
         p = m.points[0]
+        stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # node tick time (or 0)
         with self.lock:
             self.commands.append((time.monotonic(), np.array(p.positions),
-                                  np.array(p.velocities), tuple(m.joint_names)))
+                                  np.array(p.velocities), tuple(m.joint_names), stamp))
 
     def _on_twist(self, m) -> None:
         with self.lock:

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from node_helpers import bridge_args, node_args, publish_cli, status_summary
+from node_helpers import bridge_args, node_args, publish_cli, status_summary, wait_until
 
 from xr1_policy_node.kinematics import RobotDescription
 from xr1_policy_node.kinematics.names import ROBOT_YAML
@@ -41,8 +41,8 @@ def _limits(names):
 
 def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, probe,
                                                                       tiny_checkpoint):
-    # The node on its own wall clock: its timer is not paced by the bridge's /clock.
-    bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint, *WALL)
+    # The shipped config: the node on sim time (/clock from the bridge).
+    bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint)
     _instruct(probe)
     s0 = probe.last_status()
     t0 = time.monotonic()
@@ -57,6 +57,7 @@ def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, prob
     print(f"command rate {rate:.1f} Hz (nominal 100), {status_summary(s)}")
     assert rate > 30, f"{rate:.1f} Hz commands ({status_summary(s)})"
     assert len(cmds) >= 0.9 * (s.commands_published - s0.commands_published) - 20  # none lost
+    _check_splices_on_node_clock(cmds)
     names = cmds[-1][3]
     lim = _limits(names)
     pos = np.array([c[1] for c in cmds])
@@ -68,6 +69,112 @@ def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, prob
     idx = [states[-1][1].index(n) for n in names]
     q = states[-1][2][idx]
     assert np.all(q >= lim.lower - 0.02) and np.all(q <= lim.upper + 0.02)
-    err = np.abs(q - pos[-1])
-    assert err.max() < 0.15, f"sim does not follow: max error {err.max():.3f} at " \
-                             f"{names[int(err.argmax())]}"
+    # The sim lags the commands a little (delivery, its own rate limit): the measured state
+    # must match one of the recent commands closely.
+    best = int(np.argmin(np.abs(pos[-60:] - q).max(axis=1)))
+    err = np.abs(pos[-60:][best] - q)
+    worst = names[int(err.argmax())]
+    # Random weights may push an arm into the table: most joints track tightly, none far off.
+    assert np.median(err) < 0.01 and err.max() < 0.15, \
+        f"sim does not follow: errors {dict(zip(names, np.round(err, 3), strict=True))} (worst {worst})"
+
+
+def _sim_time(probe) -> float:
+    s = probe.last_status()
+    return _sec(s.header.stamp)
+
+
+def test_slow_inference_keeps_command_rate_and_splices_continuously(procs, probe,
+                                                                      tiny_checkpoint):
+    # Inference made 0.5 s slower on purpose: chunks arrive late, beyond the prefix budget.
+    bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint, *WALL,
+                          "--set", "inference_extra_delay_s=0.5")
+    _instruct(probe)
+    t0 = time.monotonic()
+    time.sleep(8.0)
+    cmds = probe.commands_since(t0)
+    s = probe.last_status()
+    assert node.alive(), node.log()[-3000:]
+    assert s.mode_name == "DEGRADED" and "latency_over_budget" in s.faults, status_summary(s)
+    assert s.actions_dropped > 0 and s.chunks_received >= 4
+    t = np.array([c[0] for c in cmds])
+    period = np.diff(t)
+    p99 = float(np.percentile(period, 99))
+    rate = (len(cmds) - 1) / (t[-1] - t[0])
+    print(f"with inference running: command period p50 {1e3 * np.median(period):.1f} ms, "
+          f"p99 {1e3 * p99:.1f} ms (nominal 10 ms; includes DDS delivery), rate {rate:.1f} Hz")
+    # Generous on this loaded 2-core machine: the bench reports the real figures.
+    assert rate > 60 and p99 < 0.05, f"rate {rate:.1f} Hz, p99 {1e3 * p99:.1f} ms"
+    # Commands stay within the velocity limit; steps between arrivals within what the limit
+    # allows over the gap (+3 periods of delivery jitter). The exact per-tick splice check on
+    # the node's clock is in the split-mode test and the controller tests.
+    names = cmds[-1][3]
+    lim = _limits(names)
+    pos = np.array([c[1] for c in cmds])
+    vel = np.array([c[2] for c in cmds])
+    k = np.round(period / CONTROL_DT)[:, None] + 3
+    assert np.all(np.abs(vel) <= lim.vel * 1.001)
+    assert np.all(np.abs(np.diff(pos, axis=0)) <= lim.vel * CONTROL_DT * k + 1e-9)
+
+
+def _check_splices_on_node_clock(cmds) -> int:
+    """Per control tick (from the command stamps): position steps within the velocity
+    limit, velocity steps within the acceleration limit. Returns the commands checked."""
+    names = cmds[-1][3]
+    lim = _limits(names)
+    stamps = np.array([c[4] for c in cmds])
+    assert np.all(stamps > 0), "commands carry no node-clock stamp"
+    pos = np.array([c[1] for c in cmds])
+    vel = np.array([c[2] for c in cmds])
+    gap = np.diff(stamps)
+    k = np.clip(np.round(gap / CONTROL_DT), 1, 5)[:, None]
+    # Only consecutive ticks: a repeated stamp (e-stop repeats) or a clock jump (the sim was
+    # reset, the robot teleported home) is not a splice.
+    ok = (gap > 0) & (gap < 5.5 * CONTROL_DT)
+    # After a reset the node takes the teleported posture as its command (re-seed) once the
+    # first joint states of the new episode arrive: skip 0.5 s of node time after each jump.
+    settled = np.ones(len(gap), dtype=bool)
+    for i in np.flatnonzero(gap < 0):
+        settled[i:] &= ~(stamps[i + 1:] < stamps[i + 1] + 0.5)
+    ok = (ok & settled)[:, None]
+    dpos = np.abs(np.diff(pos, axis=0)) * ok
+    dvel = np.abs(np.diff(vel, axis=0)) * ok
+    assert np.all(np.abs(vel) <= lim.vel * 1.001)
+    for what, d, bound in (("position", dpos, lim.vel), ("velocity", dvel, lim.acc)):
+        ratio = d / (bound * CONTROL_DT * k)
+        i, j = np.unravel_index(np.argmax(ratio), ratio.shape)
+        assert ratio.max() <= 1.05, (
+            f"{what} step {ratio.max():.2f}x its limit at command {i} of {len(stamps)}, "
+            f"joint {names[j]}, {k[i, 0]:.0f} ticks, stamps {stamps[max(0, i - 2):i + 3]}")
+    return len(stamps)
+
+
+def test_split_mode_expert_chunks_complete_pick_and_place(procs, probe):
+    """The bridge's scripted expert publishes /xr1/action_chunk; the node (executor role, on
+    sim time) executes them. XR1_EXPERT_EPISODES seeded episodes (default 5 here; the full 20
+    are in bench/node_expert_eval.py)."""
+    import os
+
+    n = int(os.environ.get("XR1_EXPERT_EPISODES", "5"))
+    bridge = procs("bridge", bridge_args("--speed", "2", "--ros-args", "-p",
+                                         "expert_enabled:=true"))
+    node = procs("node", node_args("--role", "executor"))
+    probe.wait_status(lambda s: s.commands_published > 0, 120, "executor publishing")
+    results = []
+    t_start = time.monotonic()
+    for seed in range(n):
+        probe.success = None
+        publish_cli("/sim/reset", "std_msgs/msg/String", f"{{data: '{{\"seed\": {seed}}}'}}")
+        ok = False
+        try:
+            wait_until(lambda: probe.success is True, 90, f"success of episode {seed}")
+            ok = True
+        except AssertionError:
+            pass
+        results.append(ok)
+        assert node.alive() and bridge.alive(), node.log()[-2000:]
+    s = probe.last_status()
+    print(f"expert via executor: {sum(results)}/{n} episodes succeeded; {status_summary(s)}")
+    assert sum(results) >= 0.9 * n, results
+    checked = _check_splices_on_node_clock(probe.commands_since(t_start))
+    assert checked > 500 and s.chunks_received > 20

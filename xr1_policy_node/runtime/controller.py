@@ -30,6 +30,7 @@ _WORKER_FAULTS = ("checkpoint_load_failed", "worker_dead", "inference_timeout",
                   "worker_start_timeout")
 EVENT_SHOW_S = 5.0  # how long a one-off fault (bad message) stays in the status
 TIME_JUMP_S = 0.5  # the clock going back by more than this = a restarted simulator
+RESYNC_DISTANCE = 0.1  # rad or m between measured and commanded: the robot was reset
 MAX_CATCH_UP = 5  # most control periods one tick advances the motion by
 
 
@@ -208,10 +209,13 @@ class Controller:
         if not self.buffer.state_fresh(now):
             self._resync = True
         elif self._resync:
-            # First state, or the state came back after a gap (restarted robot/sim): take
-            # the measured posture as the command so nothing jumps.
-            self._drop_chunk()
-            self.motion.seed(self.buffer.latest_q())
+            # First state, or the state came back after a gap. If the robot is no longer
+            # where we commanded it (restarted robot/sim), take the measured posture as the
+            # command so nothing jumps; after a mere delivery gap keep the smooth motion.
+            q = self.buffer.latest_q()
+            if not self.motion.seeded or self.motion.distance(q) > RESYNC_DISTANCE:
+                self._drop_chunk()
+                self.motion.seed(q)
             self._resync = False
         if not self.motion.seeded:
             return None

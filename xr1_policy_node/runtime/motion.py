@@ -58,6 +58,10 @@ class MotionStage:
         self._guard.reset(self._pos)
         self._stopping = False
 
+    def distance(self, q: np.ndarray) -> float:
+        """Largest |measured - commanded| over the position joints."""
+        return float(np.max(np.abs(np.asarray(q)[self._pidx] - self._pos)))
+
     def warm_q(self) -> np.ndarray:
         q = self._q.copy()
         q[self._pidx] = self._pos

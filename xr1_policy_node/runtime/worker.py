@@ -115,7 +115,7 @@ class ProcessWorker(_Base):
                  image_shape: tuple[int, int]) -> None:
         self._keys = tuple(camera_keys)
         self._shape = (image_shape[0], image_shape[1], 3)
-        size = int(np.prod(self._shape)) * len(self._keys)
+        size = max(1, int(np.prod(self._shape)) * len(self._keys))  # executor: no images
         self._shm = shared_memory.SharedMemory(create=True, size=size)
         self._images = np.ndarray((len(self._keys), *self._shape), dtype=np.uint8,
                                   buffer=self._shm.buf)
