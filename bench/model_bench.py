@@ -23,6 +23,7 @@ from xr1_policy_node.model.prompt import Preprocessor, load_tokenizer  # noqa: E
 
 CAMS = ("ego", "left_wrist", "right_wrist")
 REPEATS = 12
+THREADS = 1  # the shared 2-core CI box: one intra-op thread is the stable setting (see tests)
 
 
 def _obs(cfg: XR1Config, seed: int, side: int = 224) -> Observation:
@@ -58,9 +59,11 @@ def stages(cfg: XR1Config, device: str, repeats: int = REPEATS, side: int = 224)
     policy = Policy(model, NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim),
                     Preprocessor(cfg, load_tokenizer()))
     obs = [_obs(cfg, 0, side), _obs(cfg, 1, side)]
-    for i in range(3):
+    for i in range(4):  # even: the first measured call is not a prefix-cache hit
         policy.infer(obs[i % 2], "pick up the red cube")
-    runs = [policy.infer(obs[i % 2], "pick up the red cube").timings for i in range(repeats)]
+    outs = [policy.infer(obs[i % 2], "pick up the red cube") for i in range(repeats)]
+    assert not any(o.prefix_cache_hit for o in outs)
+    runs = [o.timings for o in outs]
     steps = [statistics.mean(r[f"euler_step_{i}"] for i in range(cfg.num_steps)) for r in runs]
     return {
         "preprocess_ms": _median_ms([r["preprocess"] for r in runs]),
@@ -131,7 +134,8 @@ def dit_step_vs_cache_length(cfg: XR1Config, device: str, lengths=(64, 256, 1024
 
 def run() -> dict:
     results: dict[str, object] = {}
-    torch.set_num_threads(2)
+    torch.set_num_threads(THREADS)
+    results["cpu_threads"] = THREADS
     tiny = get_preset("tiny")
     for n in (1, 2, 3):
         cfg = tiny.replace(cameras=CAMS[:n])
