@@ -7,8 +7,10 @@ split deployment is just two nodes on the DDS network.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +18,7 @@ from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Image, JointState
@@ -39,6 +42,7 @@ from xr1_policy_node.runtime.supervisor import WorkerSupervisor
 from xr1_policy_node.runtime.worker import ProcessWorker, ThreadWorker
 
 NODE_NAME = "xr1_policy_node"
+CLOCK_STALL_S = 1.0  # wall seconds without the node clock moving = a stalled /clock
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -111,7 +115,10 @@ class PolicyNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                                qos.DIAGNOSTICS_QOS)
         self.create_timer(cfg.control_dt, self._on_control, callback_group=control)
-        self.create_timer(1.0 / cfg.status_rate_hz, self._on_status, callback_group=status)
+        # Status on the steady clock: it keeps reporting when /clock stops (sim gone).
+        self.create_timer(1.0 / cfg.status_rate_hz, self._on_status, callback_group=status,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._clock_seen = (self._now(), time.monotonic())
         self._last_mode: Mode | None = None
         self._last_faults: tuple[str, ...] = ()
         self.get_logger().info(
@@ -233,6 +240,12 @@ class PolicyNode(Node):
         now = self._now()
         with self._lock:
             snap = self.ctl.status(now)
+        if now != self._clock_seen[0]:
+            self._clock_seen = (now, time.monotonic())
+        elif time.monotonic() - self._clock_seen[1] > CLOCK_STALL_S:
+            # The node clock stopped (use_sim_time and no /clock): no tick runs, say so.
+            snap = dataclasses.replace(snap, mode=Mode.HOLDING,
+                                       faults=tuple(sorted({*snap.faults, "clock_stalled"})))
         self._status_pub.publish(status_msg(snap, self.get_clock().now().to_msg()))
         self._diag_pub.publish(diagnostics_msg(snap, self.get_name(),
                                                self.get_clock().now().to_msg()))
@@ -327,8 +340,6 @@ def _declare(node: Node, cfg: NodeConfig) -> NodeConfig:
     """Declare every config field as a typed ROS parameter; overrides given with --ros-args
     (-p key:=value) win. use_sim_time is rclpy's own (declared by Node itself), so the fields
     are declared here rather than through xr1_msgs_py.params.declare_params."""
-    import dataclasses
-
     values = {}
     for f in dataclasses.fields(cfg):
         if f.name == "use_sim_time":
