@@ -151,11 +151,11 @@ def _check_splices_on_node_clock(cmds) -> int:
 
 def test_split_mode_expert_chunks_complete_pick_and_place(procs, probe):
     """The bridge's scripted expert publishes /xr1/action_chunk; the node (executor role, on
-    sim time) executes them. XR1_EXPERT_EPISODES seeded episodes (default 5 here; the full 20
-    are in bench/node_expert_eval.py)."""
+    sim time) executes them, 20 seeded episodes at 2x real time (~6 s each here; set
+    XR1_EXPERT_EPISODES for fewer). bench/node_expert_eval.py runs the same loop standalone."""
     import os
 
-    n = int(os.environ.get("XR1_EXPERT_EPISODES", "5"))
+    n = int(os.environ.get("XR1_EXPERT_EPISODES", "20"))
     bridge = procs("bridge", bridge_args("--speed", "2", "--ros-args", "-p",
                                          "expert_enabled:=true"))
     node = procs("node", node_args("--role", "executor"))
