@@ -41,10 +41,10 @@ def _config_for(init: str, seed: int, out: Path):
 
 def load_data(args: argparse.Namespace, cfg):
     from xr1_policy_node.data.dataset import arrays_from_bags, load_cache, save_cache
-    from xr1_policy_node.data.reader import ReaderOptions
+    from xr1_policy_node.data.reader import ReaderOptions, find_bags
 
     cache = Path(args.cache) if args.cache else None
-    key = {"data": [str(Path(p).resolve()) for p in args.data], "max_pixels": cfg.max_pixels,
+    key = {"data": [str(p.resolve()) for p in find_bags(args.data)], "max_pixels": cfg.max_pixels,
            "min_pixels": cfg.min_pixels, "frame_stride": args.frame_stride,
            "include_failed": args.include_failed}
     if cache is not None and (cache / "index.json").is_file():
@@ -83,6 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--ckpt-every", type=int, default=200)
     p.add_argument("--val-every", type=int, default=200)
+    p.add_argument("--keep-every", type=int, default=0, help="keep a policy snapshot every n steps")
     p.add_argument("--val-episodes", type=int, default=4, help="held-out episodes for validation")
     p.add_argument("--frame-stride", type=int, default=1, help="use every k-th chunk of a bag")
     p.add_argument("--max-minutes", type=float, default=0.0, help="wall-time budget (0 = none)")
@@ -112,7 +113,8 @@ def main(argv: list[str] | None = None) -> int:
         init = _without_prefix(init, out)
     opt = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr, warmup=args.warmup,
                        seed=args.seed, ckpt_every=args.ckpt_every, val_every=args.val_every,
-                       max_minutes=args.max_minutes, threads=args.threads)
+                       max_minutes=args.max_minutes, threads=args.threads,
+                       keep_every=args.keep_every)
     tuner = FineTuner(init, arrays, train_idx, val_idx, norm, out, opt)
     print(f"[train] {len(train_idx)} train / {len(val_idx)} val samples; model {tuner.model.cfg.name}, "
           f"{sum(t.numel() for t in tuner.model.parameters()):,} parameters; "

@@ -41,6 +41,7 @@ class TrainOptions:
     val_every: int = 200  # steps between validation passes
     val_samples: int = 64  # validation samples (from held-out episodes)
     max_minutes: float = 0.0  # stop (with a checkpoint) after this wall time; 0 = no limit
+    keep_every: int = 0  # also keep a policy snapshot `step_<n>/` every n steps (0 = none)
     threads: int = 0  # torch threads; 0 = leave torch's default
 
 
@@ -126,7 +127,9 @@ class FineTuner:
             return float("nan")
         model, cfg = self.model, self.model.cfg
         model.eval()
-        idx = self.val_idx[: self.opt.val_samples]
+        # spread over every held-out episode and phase, not the first frames of the first one
+        pick = np.unique(np.linspace(0, self.val_idx.size - 1, self.opt.val_samples).round())
+        idx = self.val_idx[pick.astype(int)]
         errs = []
         gen = torch.Generator().manual_seed(1234)  # fixed noise: comparable across steps
         mask = torch.from_numpy(self.data.action_mask)
@@ -167,6 +170,8 @@ class FineTuner:
             if self.step % opt.ckpt_every == 0 or self.step == opt.steps or out_of_time:
                 self.save()
                 self.write_report()
+            if opt.keep_every and self.step % opt.keep_every == 0:
+                save_checkpoint(self.out / f"step_{self.step:06d}", self.model, self.norm, self.tokenizer)
             if out_of_time:
                 print(f"[train] time budget of {opt.max_minutes} min reached at step {self.step}",
                       flush=True)

@@ -1,0 +1,30 @@
+"""The committed checkpoint, served by the unchanged policy node, completes the sim task.
+
+Bridge and node run as real processes over rclpy (the eval command's machinery); 5 held-out
+seeds (the training demos used seeds 1000+), the instruction naming the target cube.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from xr1_policy_node.eval.run import EvalOptions, evaluate, summarise, table
+
+pytestmark = pytest.mark.slow
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_committed_checkpoint_succeeds_on_3_of_5_seeded_episodes(tmp_path):
+    ckpt = ROOT / "checkpoints/xr1-small"
+    assert (ckpt / "model.safetensors").is_file(), "the trained checkpoint is not committed"
+    outcomes = evaluate(EvalOptions(checkpoint=str(ckpt), seeds=(0, 1, 2, 3, 4), speed=1.0,
+                                    log_dir=str(tmp_path / "logs")))
+    summary = summarise(outcomes)
+    print(table(outcomes, summary))
+    assert len(outcomes) == 5
+    assert sum(o.success for o in outcomes) >= 3, table(outcomes, summary)
+    # the instruction decides: the cube that was placed is the one it named
+    for o in outcomes:
+        assert o.instruction == f"put the {o.target} cube in the bin"
