@@ -41,6 +41,7 @@ class _Probe:
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node("xr1_node_bench_probe", context=self.ctx)
         self.cmd_times: list[float] = []
+        self.status_time = 0.0
         self.status = None
         self.diag: dict[str, str] = {}
         self.lock = threading.Lock()
@@ -66,7 +67,7 @@ class _Probe:
             self.cmd_times.append(time.monotonic())
 
     def _status(self, m) -> None:
-        self.status = m
+        self.status, self.status_time = m, time.monotonic()
 
     def _diag(self, m) -> None:
         if m.status:
@@ -118,19 +119,21 @@ def _run_case(name: str, ckpt: str, worker: str, instruct: bool, work: Path, pro
                             "std_msgs/msg/String", "{data: 'pick up the red cube'}", "--once"],
                            cwd=ROOT, check=True, timeout=60)
             _wait(lambda: probe.status.chunks_received >= 2, 60)
-        s0 = probe.status
+        s0, t0 = probe.status, probe.status_time
         with probe.lock:
             probe.cmd_times.clear()
         time.sleep(WINDOW_S)
-        s1 = probe.status
+        s1, t1 = probe.status, probe.status_time
         with probe.lock:
             times = np.array(probe.cmd_times)
         d = probe.diag
     finally:
         _stop(node)
-    period = np.diff(times) if len(times) > 2 else np.array([np.nan])
+    # Commands lost: published between two status messages (the node's own counter) minus
+    # those the probe received between their arrivals (+-1 for ordering at the edges).
     published = s1.commands_published - s0.commands_published
-    received = len(times)
+    received = int(np.sum((times > t0) & (times <= t1)))
+    period = np.diff(times) if len(times) > 2 else np.array([np.nan])
 
     def f(key: str) -> float:
         try:
@@ -162,7 +165,8 @@ def run() -> dict:
 
     make_tiny_checkpoint(ckpt)
     probe = _Probe()
-    bridge = _start([PY, "-m", "sim_bridge", "--config", "config/sim.yaml"], work / "bridge.log")
+    bridge = _start([PY, "-m", "sim_bridge", "--config", "config/sim.yaml", "--ros-args", "-p",
+                     "publish_instruction:=false"], work / "bridge.log")
     out: dict = {"window_s": WINDOW_S}
     try:
         out.update(_run_case("idle", ckpt, "process", False, work, probe))

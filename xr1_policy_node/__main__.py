@@ -93,7 +93,8 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             node.hold_and_close()
-            node.get_logger().info("shut down: robot left holding")
+            node.get_logger().info(f"shut down: robot left holding; commands_published="
+                                   f"{node.ctl.commands_published}")
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
