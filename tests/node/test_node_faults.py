@@ -88,8 +88,8 @@ def test_bad_inputs_estop_and_bridge_restart(procs, probe, tiny_checkpoint):
     assert node.alive(), node.log()[-2000:]
     t_back = time.monotonic()
     procs("bridge2", bridge_args())
-    # The restarted bridge announces its task on /instruction: a new episode.
-    probe.wait_status(lambda s: s.mode_name in RUN and s.episode_id > episode
+    # The episode goes on on the restarted sim (its clock started again at 0).
+    probe.wait_status(lambda s: s.mode_name in RUN and s.chunks_received > 0
                       and not ({"clock_stalled", "stale:joint_states"} & set(s.faults)),
                       150, "running on the restarted bridge")
     t_run = time.monotonic()
@@ -148,6 +148,12 @@ def test_camera_drop_holds_within_staleness_and_recovers(procs, probe, tiny_chec
         cam.on.set()
         probe.wait_status(lambda s: s.mode_name in RUN, 60, "running after the camera is back")
         assert node.alive()
+        # SIGTERM: a clean exit that leaves the robot holding (last command: zero velocity).
+        t_term = time.monotonic()
+        assert node.stop(signal.SIGTERM) == 0
+        time.sleep(0.5)
+        last = probe.commands_since(t_term)[-1]
+        assert not np.any(last[2]) and "robot left holding" in node.log()
     finally:
         cam.close()
 
@@ -180,6 +186,16 @@ def test_checkpoint_load_failure_and_nan_model_hold_with_fault(procs, probe, tin
     cmds = probe.commands_since(time.monotonic() - 1.0)
     assert cmds and all(not np.any(c[2]) for c in cmds)  # holding still
     bad.stop()
+
+    # Dry run: everything computed (chunks arrive), no command published.
+    dry = procs("node_dry", node_args("--checkpoint", tiny_checkpoint, "--dry-run"))
+    probe.wait_status(lambda s: s.dry_run and s.mode_name != "", 120, "dry-run node up")
+    publish_cli("/instruction", "std_msgs/msg/String", "{data: 'go'}")
+    s = probe.wait_status(lambda s: s.dry_run and s.chunks_received >= 2, 120, "dry-run chunks")
+    t_dry = time.monotonic()
+    time.sleep(1.5)
+    assert probe.commands_since(t_dry) == [] and s.commands_published == 0
+    dry.stop()
 
     nan_ckpt = _nan_checkpoint(tiny_checkpoint, tmp_path / "nan")
     node = procs("node_nan", node_args("--checkpoint", nan_ckpt))

@@ -300,7 +300,9 @@ class Controller:
             self._latch(self.worker.fault, self.worker.detail)
 
     def _time_jump(self, now: float) -> None:
-        self._event("time_jump", f"clock went back from {self._last_now:.3f} to {now:.3f} s", now)
+        old = self._last_now
+        self._events.clear()  # their deadlines are on the old time line
+        self._event("time_jump", f"clock went back from {old:.3f} to {now:.3f} s", now)
         self.buffer.clear()
         self.scheduler.reset()
         self._inflight = None
