@@ -23,10 +23,11 @@ bench: setup      ## benchmark figures and ratios; also writes bench/results.jso
 	$(PY) -m bench
 
 train-small: setup  ## record expert demos, train xr1-small from scratch (~45 min, 2 cores) -> checkpoints/xr1-small
-	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_small.yaml --seeds 1000:1082 --out build/demos
-	$(PY) -m xr1_policy_node.train --data build/demos --init xr1-small --out build/train_small/run \
-	  --cache build/train_small/cache --steps 2500 --batch-size 16 --lr 1e-3 --seed 0 \
-	  --ckpt-every 250 --val-every 250 --val-episodes 4 --max-minutes 44 --export checkpoints/xr1-small
+	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_small.yaml --seeds 3000:3100 --out build/demos_lin
+	$(PY) -m xr1_policy_node.train --data build/demos_lin --init xr1-small --out build/train_small/run_lin \
+	  --cache build/train_small/cache_lin --steps 2500 --batch-size 16 --lr 1e-3 --seed 0 \
+	  --ckpt-every 250 --val-every 250 --val-episodes 4 --keep-every 500 --max-minutes 42 \
+	  --export checkpoints/xr1-small
 
 eval: setup       ## 20 held-out seeds, sim in the loop, with the committed checkpoint -> build/eval
 	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --out build/eval

@@ -27,6 +27,8 @@ def main(argv: list[str] | None = None) -> int:
     rec.add_argument("--seeds", required=True, help="A:B (range) or a,b,c")
     rec.add_argument("--out", required=True)
     rec.add_argument("--noise", type=float, default=0.005, help="EE offset std on executed chunks, m")
+    rec.add_argument("--expert", choices=("linear", "min_jerk"), default="linear",
+                     help="constant-speed segments (learnable from state) or the sim's min-jerk")
     ins = sub.add_parser("inspect", help="read bags as the dataset reader does; report skips")
     ins.add_argument("paths", nargs="+")
     args = parser.parse_args(argv)
@@ -37,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
         from .record import DemoOptions, record_demos
 
         results = record_demos(load_config(args.sim_config), _seeds(args.seeds), args.out,
-                               DemoOptions(noise_m=args.noise))
+                               DemoOptions(noise_m=args.noise, expert=args.expert))
         ok = sum(r.success for r in results)
         print(f"recorded {len(results)} episodes into {args.out}: {ok} succeeded, "
               f"{sum(r.dropped for r in results)} messages dropped")

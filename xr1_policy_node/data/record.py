@@ -52,6 +52,7 @@ class DemoOptions:
     extra_s: float = 2.0  # give up this long after the plan ends
     frame_timeout_s: float = 10.0  # max wait for the recorder to receive one frame
     max_frames: int = 0  # stop after this many camera frames (0: the whole episode)
+    expert: str = "linear"  # "linear": constant-speed segments (expert_linear.py); "min_jerk"
 
 
 @dataclass(frozen=True)
@@ -78,10 +79,15 @@ class DemoRecorder:
         from sim_bridge.sim import SimCore
         from xr1_policy_node.kinematics.chunk_solver import ChunkSolver
 
+        from .expert_linear import LinearExpert
+
         self.cfg = cfg
         self.opt = options or DemoOptions()
         self.sim = SimCore(cfg)
-        self.expert = ScriptedExpert(self.sim)
+        if self.opt.expert not in ("linear", "min_jerk"):
+            raise ValueError(f"expert must be 'linear' or 'min_jerk', got {self.opt.expert!r}")
+        self.expert = (LinearExpert(self.sim) if self.opt.expert == "linear"
+                       else ScriptedExpert(self.sim))
         self.ik = ChunkSolver(self.expert.codec.desc)  # the IK the policy node runs
         self.renderer = CameraRenderer(self.sim.model, cfg.camera_width, cfg.camera_height,
                                        {k: cam for k, (cam, _) in CAMERAS.items()})
@@ -193,7 +199,8 @@ class DemoRecorder:
         self.published = []
         self._now_ns = int(sim.time * 1e9)
         self._recorder = EpisodeRecorder(out, queue_size=8192, custom_data={
-            "xr1_demo_seed": str(seed), "xr1_demo_sim_config": json.dumps(_task_fields(self.cfg))})
+            "xr1_demo_seed": str(seed), "xr1_demo_expert": opt.expert,
+            "xr1_demo_sim_config": json.dumps(_task_fields(self.cfg))})
         expected: dict[str, int] = {}
 
         def sent(topic: str) -> None:
