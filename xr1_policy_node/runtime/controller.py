@@ -398,7 +398,7 @@ class Controller:
             stamp=res.stamp, step_dt=step_dt, positions=res.positions,
             base_twist=res.base_twist, actions=res.actions, reference_q=res.reference_q,
             prefix_length=res.prefix_length, clamps=res.clamps,
-            source=ext.source if ext else self.worker.worker.source,
+            source=ext.source if ext else getattr(self.worker.worker, "source", ""),
             inference_latency=ext.inference_latency if ext else latency,
             image_stamp=image_stamp)
         if self.estop or not self.active or bool(self._latched):

@@ -1,0 +1,12 @@
+"""Runtime of the xr1 policy node: plain Python, no ROS (the node files wire it to topics).
+
+- observation.py: ObservationBuffer (latest frame per camera, joint-state history, freshness).
+- instruction.py: instruction validation (size cap, strict UTF-8) from raw CDR bytes.
+- jobs.py / worker.py / supervisor.py: the inference worker (own process, images through shared
+  memory; a thread variant for comparison), restarted when it dies or hangs.
+- scheduler.py: chunk clock, timestamp alignment of arriving chunks, splicing, prefix freeze.
+- motion.py: ruckig smoothing (kinematics.Smoother / BaseSmoother) + kinematics.SafetyGuard.
+- controller.py: one non-blocking tick per control period: modes, episodes, XR-0 triggering
+  with the committed prefix, degradation, e-stop, watchdog, faults, status.
+- scripted_policy.py: scripted stand-in policies for tests and benchmarks.
+"""
