@@ -23,6 +23,7 @@ xr1_policy_node:
     dry_run: false
     worker: "process"            # process | thread
     inference_extra_delay_s: 0.0
+    torch_threads: 1             # 0: one per core (torch default); see NodeConfig
     status_rate_hz: 5.0
     worker_start_timeout_s: 120.0
     inference_timeout_s: 10.0

@@ -33,7 +33,11 @@ def test_installed_xr1_msgs_imports_without_environment_variables(tmp_path):
 
 
 def test_setup_is_a_quick_no_op_when_done():
-    proc = subprocess.run(["bash", "scripts/setup.sh"], cwd=ROOT, capture_output=True,
-                          text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr
-    assert "[setup] installing" not in proc.stdout, "setup re-installed although nothing changed"
+    def setup() -> str:
+        proc = subprocess.run(["bash", "scripts/setup.sh"], cwd=ROOT, capture_output=True,
+                              text=True, timeout=900)
+        assert proc.returncode == 0, proc.stderr
+        return proc.stdout
+
+    setup()  # brings the venv up to date if an input changed since the last set-up
+    assert "[setup] installing" not in setup(), "setup re-installed although nothing changed"

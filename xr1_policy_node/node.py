@@ -57,7 +57,7 @@ def resolve_path(path: str) -> str:
 def make_supervisor(cfg: NodeConfig, desc_path: str) -> WorkerSupervisor:
     spec = PolicySpec(robot_description=desc_path, checkpoint=resolve_path(cfg.checkpoint),
                       scripted=cfg.scripted_policy, extra_delay_s=cfg.inference_extra_delay_s,
-                      solve_only=cfg.role == "executor")
+                      solve_only=cfg.role == "executor", torch_threads=cfg.torch_threads)
     keys = () if cfg.role == "executor" else CAMERA_KEYS
 
     def factory():

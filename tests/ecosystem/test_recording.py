@@ -288,7 +288,10 @@ def test_kill_9_mid_episode_leaves_a_readable_prefix(tmp_path):
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     got = read_bag(bag)  # rosbags reads the killed directory as it is
     total = sum(len(v) for v in got.values())
-    assert total == meta["message_count"] == report.message_count
+    assert total == report.message_count
+    # metadata.yaml is rewritten right after each chunk reaches the file, so a kill between the
+    # two leaves it one chunk behind (never ahead); `recover` makes it exact again.
+    assert meta["message_count"] <= total
     # Loss is bounded by the flush interval (0.2 s); 1.5 s of slack for a loaded machine.
     published_before = sum(t < killed_at - 1.5 for t in result["times"])
     assert published_before > 10
@@ -301,3 +304,5 @@ def test_kill_9_mid_episode_leaves_a_readable_prefix(tmp_path):
             ep.check(step_of(topic, m), topic, m)
     recover(bag, tmp_path / "recovered")
     assert sum(len(v) for v in read_bag(tmp_path / "recovered").values()) == total
+    recovered_meta = yaml.safe_load((tmp_path / "recovered" / "metadata.yaml").read_text())
+    assert recovered_meta["rosbag2_bagfile_information"]["message_count"] == total

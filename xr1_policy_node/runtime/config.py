@@ -60,6 +60,10 @@ class NodeConfig:
     worker: str = "process"
     # Extra delay added after each inference [s]: emulates a slower accelerator in tests.
     inference_extra_delay_s: float = 0.0
+    # CPU threads torch may use for inference (0: torch's default, one per core). 1 by default:
+    # on a 2-core machine shared with the control loop and the sim, 2 threads made the tiny
+    # model's prefix 10-30x slower (OpenMP threads waiting on each other), 1 thread did not.
+    torch_threads: int = 1
     # Follow /clock (sim time). Declared by rclpy itself; set here so one YAML says it all.
     use_sim_time: bool = False
     # Time base of observations: "stamp" = message header stamps (they are on the node's
@@ -106,6 +110,8 @@ class NodeConfig:
                 raise bad(name, "must be > 0")
         if self.inference_extra_delay_s < 0:
             raise bad("inference_extra_delay_s", "must be >= 0")
+        if self.torch_threads < 0:
+            raise bad("torch_threads", "must be >= 0 (0: torch's default)")
 
     @property
     def control_dt(self) -> float:

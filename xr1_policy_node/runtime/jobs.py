@@ -25,6 +25,8 @@ class PolicySpec:
     extra_delay_s: float = 0.0
     # Solve IK only (executor role): no policy is loaded.
     solve_only: bool = False
+    # torch intra-op threads for inference (0: torch's default).
+    torch_threads: int = 1
 
 
 @dataclass(frozen=True)
@@ -94,8 +96,12 @@ class JobRunner:
             self._policy = make_scripted_policy(spec.scripted, self.desc)
             self.source = f"scripted:{spec.scripted}"
         else:
+            import torch
+
             from xr1_policy_node.model import Policy
 
+            if spec.torch_threads > 0:
+                torch.set_num_threads(spec.torch_threads)
             self._policy = Policy.from_checkpoint(spec.checkpoint)
             self.source = str(spec.checkpoint).rstrip("/").split("/")[-1] or "checkpoint"
             pc = self._policy.cfg
