@@ -15,6 +15,10 @@ from pathlib import Path
 
 import tqdm
 
+# Before any bench imports mujoco: headless EGL rendering (as `make bench` and the tests set it).
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
 HERE = Path(__file__).resolve().parent
 
 
