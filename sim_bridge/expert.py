@@ -90,11 +90,15 @@ class ScriptedExpert:
         return sample_plan(self.waypoints, t - self._t0)[2]
 
     # --- chunks ---
+    def _sample(self, t: float):
+        """(pose, gripper, phase) of the plan at episode time t; subclasses change the timing."""
+        return sample_plan(self.waypoints, t)
+
     def chunk(self, horizon: int = 30, step_dt: float = 1.0 / 30.0) -> ExpertChunk:
         from xr1_policy_node.kinematics.codec import ChunkTargets
 
         if not self.waypoints or self._idle is None:
-            raise RuntimeError("ScriptedExpert.reset() was not called for this episode")
+            raise RuntimeError(f"{type(self).__name__}.reset() was not called for this episode")
         q_ref = self.sim.joint_positions()
         t = self.sim.time
         world_to_base = np.linalg.inv(self._base_T(q_ref))
@@ -102,7 +106,7 @@ class ScriptedExpert:
         ee = {self.arm: np.empty((horizon, 4, 4)), other: np.empty((horizon, 4, 4))}
         grip = {self.arm: np.empty(horizon), other: np.full(horizon, self._idle[1])}
         for i in range(horizon):
-            pose, g, _ = sample_plan(self.waypoints, t + (i + 1) * step_dt - self._t0)
+            pose, g, _ = self._sample(t + (i + 1) * step_dt - self._t0)
             for arm, p in ((self.arm, pose), (other, self._idle[0])):
                 T = np.eye(4)
                 T[:3, :3], T[:3, 3] = p.rot, p.pos

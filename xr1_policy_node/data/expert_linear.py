@@ -13,9 +13,7 @@ The robot's joint controllers and the node's ruckig smoother absorb the corners.
 
 from __future__ import annotations
 
-import numpy as np
-
-from sim_bridge.expert import ExpertChunk, ScriptedExpert
+from sim_bridge.expert import ScriptedExpert
 from sim_bridge.expert_plan import EEPose, Waypoint, _slerp
 
 
@@ -36,24 +34,5 @@ def sample_linear(waypoints: list[Waypoint], t: float) -> tuple[EEPose, float, s
 class LinearExpert(ScriptedExpert):
     """ScriptedExpert with constant-speed segments (same plan, same chunk encoding)."""
 
-    def chunk(self, horizon: int = 30, step_dt: float = 1.0 / 30.0) -> ExpertChunk:
-        from xr1_policy_node.kinematics.codec import ChunkTargets
-
-        if not self.waypoints or self._idle is None:
-            raise RuntimeError("LinearExpert.reset() was not called for this episode")
-        q_ref = self.sim.joint_positions()
-        t = self.sim.time
-        world_to_base = np.linalg.inv(self._base_T(q_ref))
-        other = "right" if self.arm == "left" else "left"
-        ee = {self.arm: np.empty((horizon, 4, 4)), other: np.empty((horizon, 4, 4))}
-        grip = {self.arm: np.empty(horizon), other: np.full(horizon, self._idle[1])}
-        for i in range(horizon):
-            pose, g, _ = sample_linear(self.waypoints, t + (i + 1) * step_dt - self._t0)
-            for arm, p in ((self.arm, pose), (other, self._idle[0])):
-                T = np.eye(4)
-                T[:3, :3], T[:3, 3] = p.rot, p.pos
-                ee[arm][i] = world_to_base @ T
-            grip[self.arm][i] = g
-        targets = ChunkTargets(horizon=horizon, ee=ee, gripper=grip, base_twist=np.zeros((horizon, 3)))
-        actions = self.codec.encode(targets, q_ref)
-        return ExpertChunk(actions, q_ref, t, step_dt, self.phase(t + step_dt))
+    def _sample(self, t: float):
+        return sample_linear(self.waypoints, t)
