@@ -12,13 +12,15 @@ from collections import defaultdict
 from pathlib import Path
 
 import rclpy
+import yaml
+from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Twist
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Bool, String
-from trajectory_msgs.msg import JointTrajectory
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from sim_bridge.node import LATCHED_QOS
 from xr1_msgs_py import CLOCK_QOS, COMMAND_QOS, SENSOR_QOS, stamp_to_sec
@@ -109,3 +111,27 @@ class Probe:
     def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()
+
+
+ROBOT = yaml.safe_load((REPO / "config/robots/xr1_bimanual/robot.yaml").read_text())
+ORDER = ROBOT["joint_order"]
+FRAMES = {"ego": "ego_camera_optical_frame", "left_wrist": "left_wrist_camera_optical_frame",
+          "right_wrist": "right_wrist_camera_optical_frame"}
+
+
+def traj(names, positions, t: float, stamp=None) -> JointTrajectory:
+    msg = JointTrajectory()
+    msg.joint_names = list(names)
+    if stamp is not None:
+        msg.header.stamp = stamp
+    pt = JointTrajectoryPoint()
+    pt.positions = [float(p) for p in positions]
+    pt.time_from_start = Duration(sec=int(t), nanosec=int((t % 1) * 1e9))
+    msg.points = [pt]
+    return msg
+
+
+def latest_position(probe: Probe, joint: str) -> float:
+    with probe.lock:
+        js = probe.joint_states[-1]
+    return js.position[list(js.name).index(joint)]

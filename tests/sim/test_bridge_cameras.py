@@ -7,35 +7,19 @@ import time
 
 import numpy as np
 import pytest
-import yaml
-from builtin_interfaces.msg import Duration
-from sim_rosprobe import CAMERA_TOPICS, REPO, Probe, start_bridge, stop_bridge
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from sim_rosprobe import (
+    CAMERA_TOPICS,
+    FRAMES,
+    ORDER,
+    ROBOT,
+    Probe,
+    latest_position,
+    start_bridge,
+    stop_bridge,
+    traj,
+)
 
 from xr1_msgs_py import image_to_numpy, stamp_to_sec
-
-ROBOT = yaml.safe_load((REPO / "config/robots/xr1_bimanual/robot.yaml").read_text())
-ORDER = ROBOT["joint_order"]
-FRAMES = {"ego": "ego_camera_optical_frame", "left_wrist": "left_wrist_camera_optical_frame",
-          "right_wrist": "right_wrist_camera_optical_frame"}
-
-
-def traj(names, positions, t: float, stamp=None) -> JointTrajectory:
-    msg = JointTrajectory()
-    msg.joint_names = list(names)
-    if stamp is not None:
-        msg.header.stamp = stamp
-    pt = JointTrajectoryPoint()
-    pt.positions = [float(p) for p in positions]
-    pt.time_from_start = Duration(sec=int(t), nanosec=int((t % 1) * 1e9))
-    msg.points = [pt]
-    return msg
-
-
-def latest_position(probe: Probe, joint: str) -> float:
-    with probe.lock:
-        js = probe.joint_states[-1]
-    return js.position[list(js.name).index(joint)]
 
 
 @pytest.fixture(scope="module")
