@@ -86,6 +86,7 @@ def main(args: list[str] | None = None) -> int:
         # it could save here.
         executor = SingleThreadedExecutor()
         executor.add_node(node)
+        node.start()
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):

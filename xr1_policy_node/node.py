@@ -33,6 +33,7 @@ from xr1_msgs_py.image import image_to_numpy
 from xr1_msgs_py.joint_state import JointArrays, joint_state_to_numpy
 from xr1_msgs_py.stamps import sec_to_stamp, stamp_to_sec
 from xr1_policy_node.runtime.config import NodeConfig
+from xr1_policy_node.runtime.control_thread import ControlThread
 from xr1_policy_node.runtime.controller import Command, Controller, ExternalChunk
 from xr1_policy_node.runtime.jobs import PolicySpec
 from xr1_policy_node.runtime.modes import Mode, StatusSnapshot
@@ -114,7 +115,12 @@ class PolicyNode(Node):
         self._status_pub = self.create_publisher(PolicyStatus, topics.STATUS, qos.STATUS_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                                qos.DIAGNOSTICS_QOS)
-        self.create_timer(cfg.control_dt, self._on_control, callback_group=control)
+        self._control_thread: ControlThread | None = None
+        if cfg.use_sim_time:
+            self.create_timer(cfg.control_dt, self._on_control, callback_group=control)
+        else:  # wall clock: a thread of its own, so executor load does not delay the tick
+            self._control_thread = ControlThread(cfg.control_dt, self._on_control,
+                                                 self._on_control_error)
         # Status on the steady clock: it keeps reporting when /clock stops (sim gone).
         self.create_timer(1.0 / cfg.status_rate_hz, self._on_status, callback_group=status,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -216,6 +222,14 @@ class PolicyNode(Node):
                 prefix_length=ch.prefix_length, source=ch.source,
                 inference_latency=ch.inference_latency)))
 
+    def start(self) -> None:
+        """Start ticking (wall clock); call once the node is added to its executor."""
+        if self._control_thread is not None:
+            self._control_thread.start()
+
+    def _on_control_error(self, e: BaseException) -> None:
+        self.get_logger().error(f"control tick failed: {type(e).__name__}: {e}")
+
     def _publish_command(self, cmd: Command) -> None:
         if self.cfg.dry_run or self._traj_pub is None:
             return
@@ -263,6 +277,8 @@ class PolicyNode(Node):
 
     def hold_and_close(self) -> None:
         """Shutdown: leave the robot holding where it is, then stop the worker."""
+        if self._control_thread is not None:
+            self._control_thread.stop()  # no tick may follow the hold command
         with self._lock:
             now = self._now()
             cmd = self.ctl.on_estop(True, now) if self.ctl.motion.seeded else None
