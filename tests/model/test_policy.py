@@ -120,6 +120,21 @@ def test_deterministic_with_seed_and_prefix_cache(policy, cfg):
     assert not d.prefix_cache_hit and not np.array_equal(a.actions, d.actions)
 
 
+def test_noise_scale_zero_is_one_deterministic_chunk_per_observation(cfg, tokenizer):
+    from xr1_policy_node.model.config import ConfigError
+
+    model = make_model(cfg.replace(noise_scale=0.0), seed=11)
+    pol = Policy(model, NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim),
+                 Preprocessor(model.cfg, tokenizer))
+    obs = make_obs(cfg, 6)
+    a, b = pol.infer(obs, "go", seed=1).actions, pol.infer(obs, "go", seed=2).actions
+    assert np.array_equal(a, b)  # the seed no longer matters
+    assert not np.array_equal(a, pol.infer(make_obs(cfg, 7), "go", seed=1).actions)
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ConfigError, match="noise_scale"):
+            cfg.replace(noise_scale=bad)
+
+
 def test_thread_safe(policy, cfg):
     jobs = [(make_obs(cfg, 20 + i), f"task {i}", i) for i in range(4)]
     expected = [policy.infer(o, t, seed=s).actions for o, t, s in jobs]

@@ -111,6 +111,9 @@ class XR1Config:
     num_steps: int = 5  # Euler steps at inference
     step_dt: float = 0.2  # Euler step size; num_steps * step_dt must be <= 1
     inference_head: str = "flow"  # "flow" (DiT) or "choice" (lowest-score candidate, one pass)
+    # std of the initial noise at inference; 0 integrates from the prior's mean, which gives
+    # one deterministic chunk per observation (a small model's samples scatter by centimetres)
+    noise_scale: float = 1.0
     max_prefix: int = 6  # longest committed-action prefix (trained 1..max_prefix)
     prefix_prob: float = 0.5  # probability a training sample gets a clean prefix
     flow_samples_per_vlm_pass: int = 4  # timesteps per sample sharing one VLM pass
@@ -136,6 +139,8 @@ class XR1Config:
             raise ConfigError(f"dtype {self.dtype!r} not in {sorted(DTYPES)}")
         if not (0 <= self.max_prefix < self.chunk_size):
             raise ConfigError(f"max_prefix must be in [0, chunk_size), got {self.max_prefix}")
+        if not (math.isfinite(self.noise_scale) and self.noise_scale >= 0):
+            raise ConfigError(f"noise_scale must be finite and >= 0, got {self.noise_scale}")
         if not (0.0 <= self.prefix_prob <= 1.0):
             raise ConfigError(f"prefix_prob must be in [0, 1], got {self.prefix_prob}")
         if not (0.0 < self.tau_scale <= 1.0) or self.tau_beta_alpha <= 0:

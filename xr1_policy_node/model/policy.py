@@ -102,7 +102,8 @@ class Policy:
             mark("choice_head")
         else:
             gen = self._gen if seed is None else torch.Generator(device="cpu").manual_seed(seed)
-            noise = torch.randn((1, cfg.chunk_size, cfg.action_dim), generator=gen).to(dev)
+            noise = cfg.noise_scale * torch.randn((1, cfg.chunk_size, cfg.action_dim),
+                                                  generator=gen).to(dev)
             fixed_n = None if fixed is None else torch.from_numpy(self.norm.normalise_actions(fixed))[None].to(dev)
             t_dit = time.perf_counter()
             out, _ = model.sample(inputs, s, noise, fixed_n, prefix=prefix,

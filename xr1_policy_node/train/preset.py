@@ -10,7 +10,10 @@ What changes against `tiny`, and why:
     (image/vision start/end/video) point into it, so the unchanged loader and Preprocessor
     accept it (they look the special tokens up by name and check the ids agree). Unknown words
     map to a plain (non-special) `<unk>` token;
-  * a DiT of width 64 and a vision tower of width 64 (tiny: 32), still under 1 M parameters.
+  * a DiT of width 64 and a vision tower of width 64 (tiny: 32), still under 1 M parameters;
+  * noise_scale 0 at inference: this small a model's flow samples scatter by centimetres at
+    the grasp; integrating from the prior's mean gave 4/6 in-process successes where sampled
+    noise gave 1/6 (same checkpoint, same scenes). Training is unchanged (noise ~ N(0, I)).
 """
 
 from __future__ import annotations
@@ -75,6 +78,7 @@ def small_config(vocab_size: int) -> XR1Config:
         state_dim=38,
         min_pixels=32 * 32,
         max_pixels=IMAGE_SIDE * IMAGE_SIDE,
+        noise_scale=0.0,
     )
 
 
