@@ -211,6 +211,23 @@ def test_new_instruction_new_episode_after_smooth_stop(rig_factory):
     _check_continuous(rig.log)
 
 
+def test_new_episode_after_a_sim_reset_starts_from_where_the_robot_is(rig_factory):
+    # A sim reset teleports the robot home with no gap in joint_states; holding the old
+    # command would drive it straight back to where the last episode ended.
+    rig = rig_factory()
+    rig.ctl.on_instruction(b"first", rig.now())
+    rig.run(3.0)
+    ended = rig.q.copy()
+    assert np.abs(ended[PIDX] - DESC.home[PIDX]).max() > 0.1, "the wave should leave home"
+    rig.q = DESC.home.copy()  # the reset, then the bridge's instruction
+    rig.ctl.on_instruction(b"second", rig.now())
+    n = len(rig.log)
+    rig.run(0.3)
+    first = rig.log[n][1].positions  # the commands after the reset start at home
+    assert np.abs(first[PIDX] - DESC.home[PIDX]).max() < 0.02
+    assert np.abs(first[PIDX] - ended[PIDX]).max() > 0.1
+
+
 def test_empty_instruction_pauses_and_bad_ones_are_rejected(rig_factory):
     rig = rig_factory()
     rig.ctl.on_instruction(b"go", rig.now())

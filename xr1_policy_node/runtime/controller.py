@@ -85,6 +85,7 @@ class Controller:
         self._events: dict[str, float] = {}  # one-off faults -> shown until
         self._details: dict[str, str] = {}
         self._resync = True
+        self._resync_after = -math.inf  # only a joint state received after this counts
         self._last_now: float | None = None
         # Inference bookkeeping.
         self._next_request = 1
@@ -146,6 +147,9 @@ class Controller:
         self.active = True
         self._stopping = True
         self._episode_start = now
+        # A sim reset (or a robot moved between episodes) moves the robot without a gap in
+        # joint_states: check where it is on the first state that arrives from now on.
+        self._resync, self._resync_after = True, now
         return f"episode {self.episode_id}: {text!r}"
 
     def on_estop(self, engaged: bool, now: float) -> Command | None:
@@ -207,11 +211,12 @@ class Controller:
             self.scheduler.freeze_at = None
 
         if not self.buffer.state_fresh(now):
-            self._resync = True
-        elif self._resync:
-            # First state, or the state came back after a gap. If the robot is no longer
-            # where we commanded it (restarted robot/sim), take the measured posture as the
-            # command so nothing jumps; after a mere delivery gap keep the smooth motion.
+            self._resync, self._resync_after = True, -math.inf
+        elif self._resync and self.buffer.state_received() >= self._resync_after:
+            # First state, the state back after a gap, or the first state of a new episode.
+            # If the robot is no longer where we commanded it (restarted robot, a sim reset,
+            # moved by hand), take the measured posture as the command: holding the old one
+            # would drive it back there. After a mere delivery gap keep the smooth motion.
             q = self.buffer.latest_q()
             if not self.motion.seeded or self.motion.distance(q) > RESYNC_DISTANCE:
                 self._drop_chunk()
@@ -308,7 +313,7 @@ class Controller:
         self._inflight = None
         self._pending_chunk = None
         self._episode_start = min(self._episode_start, now)
-        self._resync = True
+        self._resync, self._resync_after = True, -math.inf
 
     def _drop_chunk(self) -> None:
         if self.scheduler.chunk is not None:

@@ -10,6 +10,7 @@ and the chosen state is within the tolerance of every image.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -96,6 +97,10 @@ class ObservationBuffer:
 
     def latest_q(self) -> np.ndarray | None:
         return None if self._state is None else self._state.value
+
+    def state_received(self) -> float:
+        """Receive time of the latest joint state (-inf before the first)."""
+        return -math.inf if self._state is None else self._state.received
 
     def state_fresh(self, now: float) -> bool:
         s = self._state
