@@ -44,7 +44,8 @@ class ExpertParams:
     rot_speed: float = 1.0  # rad/s
     close_time: float = 0.8  # s
     open_time: float = 0.8  # s (min-jerk peak 1.9x mean: stays under the 0.2 m/s finger limit)
-    settle_time: float = 0.3  # s pause after the grasp closes
+    settle_time: float = 0.3  # s pause after the grasp closes (0: lift as soon as closed)
+    gripper_closed: float = GRIPPER_CLOSED  # m commanded while holding (below the cube width)
 
 
 def _rot_angle(a: np.ndarray, b: np.ndarray) -> float:
@@ -104,11 +105,12 @@ def plan_pick_place(
 
     add(above, rot_grasp, GRIPPER_OPEN, "approach")
     add(grasp, rot_grasp, GRIPPER_OPEN, "descend", speed=p.slow_speed)
-    add(grasp, rot_grasp, GRIPPER_CLOSED, "close", duration=p.close_time)
-    add(grasp, rot_grasp, GRIPPER_CLOSED, "settle", duration=p.settle_time)
-    add(lifted, rot_grasp, GRIPPER_CLOSED, "lift", speed=p.slow_speed)
-    add(over_bin, rot_grasp, GRIPPER_CLOSED, "carry")
-    add(release, rot_grasp, GRIPPER_CLOSED, "lower", speed=p.slow_speed)
+    add(grasp, rot_grasp, p.gripper_closed, "close", duration=p.close_time)
+    if p.settle_time > 0:
+        add(grasp, rot_grasp, p.gripper_closed, "settle", duration=p.settle_time)
+    add(lifted, rot_grasp, p.gripper_closed, "lift", speed=p.slow_speed)
+    add(over_bin, rot_grasp, p.gripper_closed, "carry")
+    add(release, rot_grasp, p.gripper_closed, "lower", speed=p.slow_speed)
     add(release, rot_grasp, GRIPPER_OPEN, "open", duration=p.open_time)
     add(retreat, rot_grasp, GRIPPER_OPEN, "retreat", speed=p.slow_speed)
     return waypoints

@@ -1,6 +1,6 @@
 """`python -m xr1_policy_node.data record|inspect ...`: make and check demonstration bags.
 
-  record  --sim-config checkpoints/sim_small.yaml --seeds 1000:1160 --out data/demos
+  record  --sim-config checkpoints/sim_small.yaml --seeds 1000:1160 --out data/demos [--workers 2]
   inspect data/demos        (what the dataset reader would use and skip, with reasons)
 """
 
@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
 
 
@@ -29,10 +31,14 @@ def main(argv: list[str] | None = None) -> int:
     rec.add_argument("--noise", type=float, default=0.005, help="EE offset std on executed chunks, m")
     rec.add_argument("--expert", choices=("linear", "min_jerk"), default="linear",
                      help="constant-speed segments (learnable from state) or the sim's min-jerk")
+    rec.add_argument("--workers", type=int, default=1,
+                     help="recording processes, each on its own ROS_DOMAIN_ID (one per core)")
     ins = sub.add_parser("inspect", help="read bags as the dataset reader does; report skips")
     ins.add_argument("paths", nargs="+")
     args = parser.parse_args(argv)
 
+    if args.cmd == "record" and args.workers > 1:
+        return _record_in_parallel(args)
     if args.cmd == "record":
         from sim_bridge.config import load_config
 
@@ -49,6 +55,24 @@ def main(argv: list[str] | None = None) -> int:
     demos = read_demos(args.paths, progress=True, keep=False)
     print(json.dumps(demos.report(), indent=2))
     return 0
+
+
+def _record_in_parallel(args) -> int:
+    """Split the seeds over `workers` child recorders. Each gets a domain id of its own: the
+    driver and recorder of one process use the bridge's topic names, so two recorders on one
+    domain would record each other's frames. A bag depends only on its seed, so the result is
+    the same as one process recording them all."""
+    seeds = _seeds(args.seeds)
+    parts = [seeds[i::args.workers] for i in range(args.workers)]
+    base = int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    procs = []
+    for i, part in enumerate(p for p in parts if p):
+        cmd = ["record", "--sim-config", args.sim_config, "--seeds", ",".join(map(str, part)),
+               "--out", args.out, "--noise", repr(args.noise), "--expert", args.expert]
+        env = dict(os.environ, ROS_DOMAIN_ID=str((base + 1 + i) % 100))
+        procs.append(subprocess.Popen([sys.executable, "-m", "xr1_policy_node.data", *cmd], env=env))
+    codes = [p.wait() for p in procs]
+    return max(codes)
 
 
 if __name__ == "__main__":

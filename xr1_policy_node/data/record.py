@@ -28,6 +28,7 @@ from sim_bridge.config import SimConfig
 from sim_bridge.robot import CAMERAS
 
 LAYOUT_VERSION = "1"
+GRIPPER_PHASES = ("close", "settle", "open")  # expert phases in which the fingers act
 EXPERT_SOURCE = "scripted_expert"
 # Topics a demonstration holds (the bridge's and the chunk topic); the reader requires them.
 CHUNK_TOPIC = "/xr1/action_chunk"
@@ -275,13 +276,16 @@ class DemoRecorder:
         self.published.append((now, np.array(chunk.actions), np.array(chunk.reference_q)))
         self._chunk_id += 1
         if frame % opt.exec_every == 0:
-            self._execute(chunk.actions, chunk.reference_q)
+            self._execute(chunk.actions, chunk.reference_q, chunk.phase)
 
-    def _execute(self, actions: np.ndarray, reference_q: np.ndarray) -> None:
-        """Send the chunk (plus a constant EE offset) to the sim's trajectory follower."""
+    def _execute(self, actions: np.ndarray, reference_q: np.ndarray, phase: str = "") -> None:
+        """Send the chunk (plus a constant EE offset) to the sim's trajectory follower.
+
+        No offset while the fingers close or open: it would only shove the cube sideways.
+        """
         sim, opt = self.sim, self.opt
         acts = np.array(actions, dtype=np.float64)
-        if opt.noise_m > 0:
+        if opt.noise_m > 0 and phase not in GRIPPER_PHASES:
             offset = self._rng.normal(0.0, opt.noise_m, size=3)
             # the offset is in each arm's reference EE frame (the layout's 0:3 and 7:10 slices)
             acts[:, 0:3] += offset
