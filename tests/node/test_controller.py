@@ -133,6 +133,29 @@ def test_late_chunks_splice_continuously_and_degrade(rig_factory):
     _check_continuous(rig.log)
 
 
+def test_no_prefix_mode_hands_over_nothing_and_budgets_to_the_trigger(rig_factory):
+    # max_prefix_steps 0: no committed actions go to the model; 0.25 s of latency is beyond a
+    # 6-step prefix (0.2 s) but within the 10 actions left at the trigger (0.33 s).
+    rig = rig_factory(max_prefix_steps=0, inference_extra_delay_s=0.25)
+    sent = []
+    submit = rig.sup.submit
+
+    def spy(req):
+        sent.append(getattr(req, "prefix_actions", None))
+        return submit(req)
+
+    rig.sup.submit = spy
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(5.0)
+    s = rig.ctl.status(rig.now())
+    assert len(sent) >= 4 and all(p is None for p in sent)
+    assert s.chunks_received >= 4 and "latency_over_budget" not in s.faults
+    assert s.mode == Mode.RUNNING and s.chunk_clock_scale == 1.0
+    _check_continuous(rig.log)
+    with pytest.raises(ValueError, match="max_prefix_steps"):
+        NodeConfig(max_prefix_steps=-1)
+
+
 def test_hold_policy_stops_at_end_of_committed_prefix(rig_factory):
     rig = rig_factory(inference_extra_delay_s=0.35, degrade_policy="hold")
     rig.ctl.on_instruction(b"wave", rig.now())

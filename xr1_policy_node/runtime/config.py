@@ -36,6 +36,8 @@ class NodeConfig:
     trigger_remaining: int = 10
     # Trained prefix budget: the most committed actions the model was trained to take as a
     # clean prefix (XR-0: 1..6). Latency beyond budget * step_dt triggers degradation.
+    # 0: no prefix is handed to the model (chunks still splice by timestamps); latency is then
+    # allowed up to trigger_remaining steps, when the current chunk would run out.
     max_prefix_steps: int = 6
     # What to do when inference latency exceeds the prefix budget: "slow" scales the chunk
     # clock down (never below min_chunk_clock_scale, then holds); "hold" stops and waits.
@@ -98,10 +100,12 @@ class NodeConfig:
                 raise bad(name, "must be > 0")
         if self.chunk_rate_hz > self.control_rate_hz:
             raise bad("chunk_rate_hz", "must not exceed control_rate_hz")
-        for name in ("trigger_remaining", "max_prefix_steps", "image_width", "image_height",
+        for name in ("trigger_remaining", "image_width", "image_height",
                      "max_instruction_bytes", "latency_window"):
             if getattr(self, name) < 1:
                 raise bad(name, "must be >= 1")
+        if self.max_prefix_steps < 0:
+            raise bad("max_prefix_steps", "must be >= 0")
         if not 0.0 < self.min_chunk_clock_scale <= 1.0:
             raise bad("min_chunk_clock_scale", "must be in (0, 1]")
         for name in ("camera_staleness_s", "joint_state_staleness_s", "camera_state_tolerance_s",

@@ -331,6 +331,8 @@ class Controller:
     def _prefix_steps(self, step_dt: float) -> int:
         est = self.lat_obs_chunk.recent_max(3)
         budget = self.prefix_budget()
+        if budget == 0:
+            return 0  # prefix conditioning off
         if not math.isfinite(est):
             return budget
         return max(1, min(budget, math.ceil(est * self.scale / step_dt - 1e-6)))
@@ -358,9 +360,9 @@ class Controller:
             return
         prefix = prefix_ref = None
         freeze = None
-        if chunk is not None:
-            prefix, prefix_ref, _, freeze = self.scheduler.committed(
-                snap.stamp, self._prefix_steps(chunk.step_dt))
+        steps = 0 if chunk is None else self._prefix_steps(chunk.step_dt)
+        if steps > 0:
+            prefix, prefix_ref, _, freeze = self.scheduler.committed(snap.stamp, steps)
         req = InferRequest(self._new_id(), self.episode_id, snap.stamp, snap.q, snap.images,
                            self.instruction, self.motion.warm_q(), prefix, prefix_ref)
         if w.submit(req):
@@ -417,7 +419,8 @@ class Controller:
 
     def _update_degradation(self, step_dt: float) -> None:
         est = self.lat_obs_chunk.recent_max(3)
-        budget = self.prefix_budget() * step_dt
+        # Without a prefix the new chunk is due before the current one runs out.
+        budget = (self.prefix_budget() or self.cfg.trigger_remaining) * step_dt
         self.latency_over_budget = math.isfinite(est) and est > budget
         if self.executor_only or not self.latency_over_budget:
             self.scale = 1.0
