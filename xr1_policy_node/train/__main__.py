@@ -86,6 +86,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--keep-every", type=int, default=0, help="keep a policy snapshot every n steps")
     p.add_argument("--val-episodes", type=int, default=4, help="held-out episodes for validation")
     p.add_argument("--frame-stride", type=int, default=1, help="use every k-th chunk of a bag")
+    p.add_argument("--early-frames", type=int, default=0,
+                   help="oversample the first N samples of each episode (where the cube is chosen)")
+    p.add_argument("--early-weight", type=float, default=1.0, help="their draw weight (others 1)")
     p.add_argument("--max-minutes", type=float, default=0.0, help="wall-time budget (0 = none)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (1: OpenMP spin-waits make 2+ threads 10x slower on a shared machine)")
@@ -114,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     opt = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr, warmup=args.warmup,
                        seed=args.seed, ckpt_every=args.ckpt_every, val_every=args.val_every,
                        max_minutes=args.max_minutes, threads=args.threads,
-                       keep_every=args.keep_every)
+                       keep_every=args.keep_every, early_frames=args.early_frames,
+                       early_weight=args.early_weight)
     tuner = FineTuner(init, arrays, train_idx, val_idx, norm, out, opt)
     print(f"[train] {len(train_idx)} train / {len(val_idx)} val samples; model {tuner.model.cfg.name}, "
           f"{sum(t.numel() for t in tuner.model.parameters()):,} parameters; "

@@ -43,6 +43,11 @@ class TrainOptions:
     max_minutes: float = 0.0  # stop (with a checkpoint) after this wall time; 0 = no limit
     keep_every: int = 0  # also keep a policy snapshot `step_<n>/` every n steps (0 = none)
     threads: int = 0  # torch threads; 0 = leave torch's default
+    # Draw the first `early_frames` samples of every episode `early_weight` times as often.
+    # They are the only ones in which the state does not yet show which arm is moving, so
+    # the choice of cube (from instruction and images) is learnt from them alone.
+    early_frames: int = 0
+    early_weight: float = 1.0
 
 
 def lr_at(step: int, opt: TrainOptions) -> float:
@@ -50,6 +55,19 @@ def lr_at(step: int, opt: TrainOptions) -> float:
         return opt.lr * (step + 1) / opt.warmup
     u = min(1.0, (step - opt.warmup) / max(1, opt.steps - opt.warmup))
     return opt.lr_min + 0.5 * (opt.lr - opt.lr_min) * (1 + math.cos(math.pi * u))
+
+
+def draw_probabilities(episode: np.ndarray, early_frames: int, weight: float) -> np.ndarray | None:
+    """Per-sample draw probabilities (None = uniform): the first `early_frames` samples of each
+    episode (samples are stored in episode order) weigh `weight`, the others 1."""
+    if early_frames <= 0 or weight == 1.0:
+        return None
+    if not (weight > 0 and math.isfinite(weight)):
+        raise ValueError(f"early_weight must be finite and > 0, got {weight}")
+    starts = np.r_[True, episode[1:] != episode[:-1]]
+    first = np.maximum.accumulate(np.where(starts, np.arange(episode.size), 0))
+    w = np.where(np.arange(episode.size) - first < early_frames, weight, 1.0)
+    return w / w.sum()
 
 
 class FineTuner:
@@ -74,6 +92,8 @@ class FineTuner:
         self.pre = Preprocessor(model.cfg, tokenizer)
         self.trainer = Trainer(model, self.pre, norm, lr=opt.lr, seed=opt.seed)
         self.sampler = np.random.default_rng(opt.seed)
+        self._draw_p = draw_probabilities(data.episode[self.train_idx], opt.early_frames,
+                                          opt.early_weight)
         self.step = 0
         self.history: list[dict] = []
         resume = latest(self.out)
@@ -156,7 +176,8 @@ class FineTuner:
         while self.step < stop:
             for group in self.trainer.opt.param_groups:
                 group["lr"] = lr_at(self.step, opt)
-            idx = self.sampler.choice(self.train_idx, size=opt.batch_size, replace=True)
+            idx = self.sampler.choice(self.train_idx, size=opt.batch_size, replace=True,
+                                      p=self._draw_p)
             losses = self.trainer.train_step(self.batch(idx))
             self.step += 1
             rec = {"step": self.step, "lr": lr_at(self.step - 1, opt), **losses}
