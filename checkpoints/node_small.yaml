@@ -1,0 +1,37 @@
+# Policy node params for serving checkpoints/xr1-small: config/node.yaml with no clean prefix
+# handed to the model (max_prefix_steps 0). Its demonstrations follow a timed plan that runs
+# ahead of the robot, so every expert chunk starts with a catch-up offset (~0.6 cm); the
+# committed actions the node would hand over have none, the model reads that as "slowing
+# down", and each re-plan slowed the arm further until it stalled: 0/4 in-process scenes with
+# the prefix, 5/6 without (same checkpoint and scenes). Chunks still splice by timestamps.
+# xr1 policy node parameters (ROS 2 params format). Every key is a field of
+# xr1_policy_node.runtime.config.NodeConfig, where its meaning and unit are documented.
+xr1_policy_node:
+  ros__parameters:
+    role: "combined"             # combined | inference | executor
+    checkpoint: ""               # or --checkpoint DIR
+    scripted_policy: ""
+    robot_description: "config/robots/xr1_bimanual/robot.yaml"
+    use_sim_time: true           # follow /clock from the sim bridge
+    time_base: "stamp"
+    control_rate_hz: 100.0
+    chunk_rate_hz: 30.0
+    trigger_remaining: 10        # XR-0: next inference when fewer than k actions remain
+    max_prefix_steps: 0          # trained prefix budget (XR-0: 1..6)
+    degrade_policy: "slow"       # slow | hold
+    min_chunk_clock_scale: 0.3
+    image_width: 224
+    image_height: 224
+    camera_staleness_s: 0.5
+    joint_state_staleness_s: 0.3
+    camera_state_tolerance_s: 0.25
+    max_instruction_bytes: 1024
+    dry_run: false
+    worker: "process"            # process | thread
+    inference_extra_delay_s: 0.0
+    torch_threads: 1             # 0: one per core (torch default); see NodeConfig
+    status_rate_hz: 5.0
+    worker_start_timeout_s: 120.0
+    inference_timeout_s: 10.0
+    command_lead_s: 0.02
+    latency_window: 200
