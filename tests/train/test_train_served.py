@@ -16,12 +16,13 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
 
 
-# Issue 8 is open: the committed xr1-small measured 0/10 held-out seeds through the node
-# (checkpoints/README.md). strict=True: the day a checkpoint reaches the bar this XPASS fails
+# Issue 8 is open: the committed xr1-small measured 9/20 held-out seeds through the node and
+# 2/5 on these (checkpoints/README.md; the failures pick the other cube, deterministically
+# for a scene: zero-noise sampling, same start state). strict=True: the day a checkpoint reaches the bar this XPASS fails
 # the suite, so the marker must be removed with it; until then the run is still made and
 # its table printed, and any crash of the serving path fails the test as usual.
 @pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="issue 8 open: committed xr1-small is below the 3-of-5 bar (0/10 measured)")
+                   reason="issue 8 open: committed xr1-small is below the 3-of-5 bar (2/5, 9/20 measured)")
 def test_committed_checkpoint_succeeds_on_3_of_5_seeded_episodes(tmp_path):
     ckpt = ROOT / "checkpoints/xr1-small"
     assert (ckpt / "model.safetensors").is_file(), "the trained checkpoint is not committed"
