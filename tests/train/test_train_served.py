@@ -17,8 +17,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 # Issue 8 is open: the committed xr1-small measured 9/20 held-out seeds through the node and
-# 2/5 on these (checkpoints/README.md; the failures pick the other cube, deterministically
-# for a scene: zero-noise sampling, same start state). strict=True: the day a checkpoint reaches the bar this XPASS fails
+# 2/5 on these on an idle machine (checkpoints/README.md), 0/5 while a training ran beside it. strict=True: the day a checkpoint reaches the bar this XPASS fails
 # the suite, so the marker must be removed with it; until then the run is still made and
 # its table printed, and any crash of the serving path fails the test as usual.
 @pytest.mark.xfail(strict=True, raises=AssertionError,
