@@ -17,7 +17,7 @@ xr1_policy_node:
     control_rate_hz: 100.0
     chunk_rate_hz: 30.0
     trigger_remaining: 10        # XR-0: next inference when fewer than k actions remain
-    max_prefix_steps: 0          # trained prefix budget (XR-0: 1..6)
+    max_prefix_steps: 0          # no clean prefix for this checkpoint (see the top)
     degrade_policy: "slow"       # slow | hold
     min_chunk_clock_scale: 0.3
     image_width: 224
