@@ -1,9 +1,12 @@
 """Policy node benchmark: end-to-end latency, control-period jitter, commands lost.
 
-Runs the sim bridge and the policy node (tiny random checkpoint) as real processes, three
-ways, side by side: the node idle (no inference), running with the inference worker in its
-own process (the default), and running with the worker as a thread of the node (GIL shared
-with the 100 Hz timer). The node runs on the wall clock here (use_sim_time false, time_base
+Runs the sim bridge and the policy node (tiny random checkpoint) as real processes, five
+ways, side by side: the node idle (no inference); running with the inference worker in its
+own process (the default: control thread SCHED_FIFO); the same at normal priority
+(control_priority 0); at normal priority with the worker niced instead (worker_nice 10); and
+with the worker as a thread of the node (GIL shared with the control loop). The node's latency window is sized to hold every sample
+of the measuring window, so its p99 is over the whole window (thousands of periods), not
+over the last 200. The node runs on the wall clock here (use_sim_time false, time_base
 receive), so its timer is its own and not paced by the bridge's /clock; "image stamp" is
 then the image's receive time in the node. Figures are printed, never asserted.
 """
@@ -103,11 +106,23 @@ def _wait(pred, timeout: float) -> bool:
     return False
 
 
-def _run_case(name: str, ckpt: str, worker: str, instruct: bool, work: Path, probe: _Probe
-              ) -> dict:
+CASES = (  # name, instruction sent, node params
+    ("idle", False, ()),
+    ("process_worker", True, ()),
+    ("process_normal_prio", True, ("control_priority=0",)),
+    ("process_niced_worker", True, ("control_priority=0", "worker_nice=10")),
+    ("thread_worker", True, ("worker=thread",)),
+)
+
+
+def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work: Path,
+              probe: _Probe) -> dict:
+    # At 100 Hz the node's last WINDOW_S * 100 periods are exactly our measuring window.
+    window = int(100 * WINDOW_S)
     node = _start([PY, "-m", "xr1_policy_node", "--config", "config/node.yaml",
-                   "--checkpoint", ckpt, "--set", f"worker={worker}",
-                   "--set", "use_sim_time=false", "--set", "time_base=receive"],
+                   "--checkpoint", ckpt, "--set", "use_sim_time=false",
+                   "--set", "time_base=receive", "--set", f"latency_window={window}",
+                   *[a for kv in sets for a in ("--set", kv)]],
                   work / f"node_{name}.log")
     try:
         probe.status = None
@@ -153,6 +168,7 @@ def _run_case(name: str, ckpt: str, worker: str, instruct: bool, work: Path, pro
         f"{name}.inference_p50_ms": 1e3 * s1.inference_latency_p50,
         f"{name}.end_to_end_p50_ms": 1e3 * s1.end_to_end_latency_p50,
         f"{name}.end_to_end_p99_ms": 1e3 * s1.end_to_end_latency_p99,
+        f"{name}.control_thread": d.get("control_thread", "?"),
         f"{name}.mode": s1.mode_name,
         f"{name}.faults": ",".join(s1.faults),
     }
@@ -169,24 +185,27 @@ def run() -> dict:
                      "publish_instruction:=false"], work / "bridge.log")
     out: dict = {"window_s": WINDOW_S}
     try:
-        out.update(_run_case("idle", ckpt, "process", False, work, probe))
-        out.update(_run_case("process_worker", ckpt, "process", True, work, probe))
-        out.update(_run_case("thread_worker", ckpt, "thread", True, work, probe))
+        for name, instruct, sets in CASES:
+            out.update(_run_case(name, ckpt, sets, instruct, work, probe))
     finally:
         _stop(bridge)
         probe.close()
     base = out.get("idle.control_period_p99_ms", float("nan"))
-    for case in ("process_worker", "thread_worker"):
-        out[f"{case}.p99_vs_idle"] = out.get(f"{case}.control_period_p99_ms", np.nan) / base
+    names = [c[0] for c in CASES]
+    for case in names[1:]:
+        p99 = out.get(f"{case}.control_period_p99_ms", np.nan)
+        out[f"{case}.p99_vs_idle"] = p99 / base
+        out[f"{case}.p99_vs_nominal"] = p99 / 10.0
     print("node bench (nominal control period 10 ms):")
     for k in ("control_period_p50_ms", "control_period_p99_ms", "control_period_max_ms",
               "received_period_p99_ms", "commands_lost", "end_to_end_p50_ms",
               "end_to_end_p99_ms", "inference_p50_ms", "chunks_received"):
-        row = "  ".join(f"{c}={out.get(f'{c}.{k}', float('nan'))!s:>8.8}"
-                        for c in ("idle", "process_worker", "thread_worker"))
+        row = "  ".join(f"{c}={out.get(f'{c}.{k}', float('nan'))!s:>8.8}" for c in names)
         print(f"  {k:24s} {row}")
-    print(f"  p99 period vs idle: process {out['process_worker.p99_vs_idle']:.2f}x, "
-          f"thread {out['thread_worker.p99_vs_idle']:.2f}x")
+    for case in names[1:]:
+        print(f"  {case}: p99 period {out[f'{case}.p99_vs_nominal']:.2f}x nominal, "
+              f"{out[f'{case}.p99_vs_idle']:.2f}x idle "
+              f"({out.get(f'{case}.control_thread', '?')})")
     return {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in out.items()}
 
 

@@ -23,6 +23,8 @@ xr1_policy_node:
     dry_run: false
     worker: "process"            # process | thread
     inference_extra_delay_s: 0.0
+    control_priority: 50         # SCHED_FIFO of the wall-clock control thread; 0: normal
+    worker_nice: 0               # 1..19: the inference worker yields the CPU (see NodeConfig)
     torch_threads: 1             # 0: one per core (torch default); see NodeConfig
     status_rate_hz: 5.0
     worker_start_timeout_s: 120.0

@@ -58,7 +58,8 @@ def resolve_path(path: str) -> str:
 def make_supervisor(cfg: NodeConfig, desc_path: str) -> WorkerSupervisor:
     spec = PolicySpec(robot_description=desc_path, checkpoint=resolve_path(cfg.checkpoint),
                       scripted=cfg.scripted_policy, extra_delay_s=cfg.inference_extra_delay_s,
-                      solve_only=cfg.role == "executor", torch_threads=cfg.torch_threads)
+                      solve_only=cfg.role == "executor", torch_threads=cfg.torch_threads,
+                      nice=cfg.worker_nice)
     keys = () if cfg.role == "executor" else CAMERA_KEYS
 
     def factory():
@@ -120,7 +121,7 @@ class PolicyNode(Node):
             self.create_timer(cfg.control_dt, self._on_control, callback_group=control)
         else:  # wall clock: a thread of its own, so executor load does not delay the tick
             self._control_thread = ControlThread(cfg.control_dt, self._on_control,
-                                                 self._on_control_error)
+                                                 self._on_control_error, cfg.control_priority)
         # Status on the steady clock: it keeps reporting when /clock stops (sim gone).
         self.create_timer(1.0 / cfg.status_rate_hz, self._on_status, callback_group=status,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -226,6 +227,12 @@ class PolicyNode(Node):
         """Start ticking (wall clock); call once the node is added to its executor."""
         if self._control_thread is not None:
             self._control_thread.start()
+            if self._control_thread.priority_error:
+                self.get_logger().warning(f"control thread at normal priority: "
+                                          f"{self._control_thread.priority_error}")
+            elif self._control_thread.realtime:
+                self.get_logger().info(f"control thread SCHED_FIFO "
+                                       f"{self._control_thread.priority}")
 
     def _on_control_error(self, e: BaseException) -> None:
         self.get_logger().error(f"control tick failed: {type(e).__name__}: {e}")
@@ -261,8 +268,11 @@ class PolicyNode(Node):
             snap = dataclasses.replace(snap, mode=Mode.HOLDING,
                                        faults=tuple(sorted({*snap.faults, "clock_stalled"})))
         self._status_pub.publish(status_msg(snap, self.get_clock().now().to_msg()))
-        self._diag_pub.publish(diagnostics_msg(snap, self.get_name(),
-                                               self.get_clock().now().to_msg()))
+        ct = self._control_thread
+        self._diag_pub.publish(diagnostics_msg(
+            snap, self.get_name(), self.get_clock().now().to_msg(),
+            {"control_thread": "timer (sim time)" if ct is None else
+             f"SCHED_FIFO {ct.priority}" if ct.realtime else "normal priority"}))
         if snap.mode != self._last_mode or snap.faults != self._last_faults:
             text = (f"mode={snap.mode.name} episode={snap.episode_id} "
                     f"faults={list(snap.faults)} "
@@ -314,7 +324,8 @@ def status_msg(s: StatusSnapshot, stamp) -> PolicyStatus:
     return m
 
 
-def diagnostics_msg(s: StatusSnapshot, name: str, stamp) -> DiagnosticArray:
+def diagnostics_msg(s: StatusSnapshot, name: str, stamp, extra: dict | None = None
+                    ) -> DiagnosticArray:
     st = DiagnosticStatus()
     st.name = f"{name}: executor"
     st.hardware_id = "xr1"
@@ -337,6 +348,7 @@ def diagnostics_msg(s: StatusSnapshot, name: str, stamp) -> DiagnosticArray:
         for q in ("p50", "p99"):
             values[f"{key}_{q}"] = getattr(s, f"{key}_{q}")
     values["control_period_max"] = s.control_period_max
+    values.update(extra or {})
     for code in s.faults:
         values[f"fault.{code}"] = s.fault_details.get(code, "")
     st.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values.items()]

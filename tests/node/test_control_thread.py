@@ -1,6 +1,7 @@
 """The wall-clock control thread: ticks on a fixed grid, survives a bad tick, skips (never
 bursts) after an overrun, and no tick runs after stop() returns."""
 
+import os
 import threading
 import time
 
@@ -9,7 +10,7 @@ import pytest
 from xr1_policy_node.runtime.control_thread import ControlThread
 
 
-def _collect(period: float, tick_extra=None):
+def _collect(period: float, tick_extra=None, priority: int = 0):
     times: list[float] = []
     errors: list[BaseException] = []
     lock = threading.Lock()
@@ -20,7 +21,7 @@ def _collect(period: float, tick_extra=None):
         if tick_extra is not None:
             tick_extra(len(times))
 
-    return ControlThread(period, tick, errors.append), times, errors
+    return ControlThread(period, tick, errors.append, priority), times, errors
 
 
 def test_ticks_at_the_period_and_stop_is_final():
@@ -69,3 +70,36 @@ def test_an_overrun_skips_the_missed_deadlines_instead_of_bursting():
 def test_rejects_a_nonpositive_period():
     with pytest.raises(ValueError):
         ControlThread(0.0, lambda: None, lambda e: None)
+
+
+def test_asks_for_sched_fifo_and_reports_what_it_got():
+    loop, times, _ = _collect(0.01, priority=10)
+    loop.start()
+    try:
+        policy = None
+        if loop.realtime:  # the policy must be the thread's own, seen from inside the tick
+            wait_end = time.monotonic() + 1.0
+            while not times and time.monotonic() < wait_end:
+                time.sleep(0.01)
+            policy = os.sched_getscheduler(loop._thread.native_id)
+    finally:
+        loop.stop()
+    # Either SCHED_FIFO was granted to the control thread, and to it alone, or the refusal
+    # says why; never silently neither.
+    if loop.realtime:
+        assert policy == os.SCHED_FIFO and not loop.priority_error
+        assert os.sched_getscheduler(0) == os.SCHED_OTHER, "the caller's thread changed too"
+    else:
+        assert "SCHED_FIFO 10 refused" in loop.priority_error
+
+
+def test_normal_priority_asks_for_nothing():
+    loop, _, _ = _collect(0.01)
+    loop.start()
+    loop.stop()
+    assert not loop.realtime and not loop.priority_error
+
+
+def test_rejects_a_priority_outside_the_fifo_range():
+    with pytest.raises(ValueError, match="0..99"):
+        ControlThread(0.01, lambda: None, lambda e: None, priority=100)

@@ -66,6 +66,16 @@ class NodeConfig:
     # on a 2-core machine shared with the control loop and the sim, 2 threads made the tiny
     # model's prefix 10-30x slower (OpenMP threads waiting on each other), 1 thread did not.
     torch_threads: int = 1
+    # SCHED_FIFO priority of the wall-clock control thread (1..99; 0: normal scheduling), as
+    # ros2_control's update loop asks for. Needs CAP_SYS_NICE or an rtprio limit
+    # (/etc/security/limits.conf); if refused the node warns and runs at normal priority.
+    control_priority: int = 50
+    # Niceness added to the inference worker process (0..19). 0 by default: SCHED_FIFO already
+    # lets the control thread preempt the worker, and a niced worker starves behind any other
+    # busy process, so inference goes over budget and the node degrades (measured in the
+    # split-deployment test while a training run shared the machine). For machines where the
+    # control thread cannot get SCHED_FIFO.
+    worker_nice: int = 0
     # Follow /clock (sim time). Declared by rclpy itself; set here so one YAML says it all.
     use_sim_time: bool = False
     # Time base of observations: "stamp" = message header stamps (they are on the node's
@@ -114,6 +124,10 @@ class NodeConfig:
                 raise bad(name, "must be > 0")
         if self.inference_extra_delay_s < 0:
             raise bad("inference_extra_delay_s", "must be >= 0")
+        if not 0 <= self.control_priority <= 99:
+            raise bad("control_priority", "must be in 0..99 (0: normal scheduling)")
+        if not 0 <= self.worker_nice <= 19:
+            raise bad("worker_nice", "must be in 0..19")
         if self.torch_threads < 0:
             raise bad("torch_threads", "must be >= 0 (0: torch's default)")
 

@@ -7,11 +7,17 @@ it: sleep until the next deadline (k * period from the start, so errors do not a
 tick, and skip, not burst, the ticks an overrun has missed. With use_sim_time the node keeps
 an rclpy timer instead: sim time is paced by /clock, and rcl handles its jumps (a restarted
 bridge starts its clock at 0 again).
+
+On a shared machine the scheduler, not the GIL, is what delays a wake-up most: the sim and
+the inference worker keep the cores busy. So, as ros2_control does, the thread asks for
+SCHED_FIFO at a configurable priority; where the OS refuses (no CAP_SYS_NICE / rtprio
+limit), it runs at normal priority and says why in ``priority_error``.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import sys
 import threading
 import time
@@ -24,10 +30,16 @@ GIL_SWITCH_INTERVAL_S = 0.001
 
 class ControlThread:
     def __init__(self, period_s: float, tick: Callable[[], None],
-                 on_error: Callable[[BaseException], None]) -> None:
+                 on_error: Callable[[BaseException], None], priority: int = 0) -> None:
         if not period_s > 0:
             raise ValueError(f"control period must be > 0, got {period_s}")
+        if not 0 <= priority <= 99:
+            raise ValueError(f"SCHED_FIFO priority must be in 0..99 (0: normal), got {priority}")
         self.period = period_s
+        self.priority = priority
+        self.realtime = False  # SCHED_FIFO granted
+        self.priority_error = ""  # why not, when it was asked for and refused
+        self._started = threading.Event()
         self._tick = tick
         self._on_error = on_error
         self._stop = threading.Event()
@@ -35,8 +47,10 @@ class ControlThread:
         self.skipped = 0  # deadlines missed by an overrun (not made up later)
 
     def start(self) -> None:
+        """Start ticking; returns once the thread runs and its priority is settled."""
         sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL_S))
         self._thread.start()
+        self._started.wait(2.0)
 
     def stop(self, timeout_s: float = 2.0) -> None:
         """Stop ticking; returns once no tick runs any more (or after timeout_s)."""
@@ -44,7 +58,18 @@ class ControlThread:
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout_s)
 
+    def _set_priority(self) -> None:
+        if self.priority == 0:
+            return
+        try:  # pid 0: the calling thread (Linux schedules threads, not processes)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+            self.realtime = True
+        except (OSError, AttributeError) as e:  # EPERM without the capability; not Linux
+            self.priority_error = f"SCHED_FIFO {self.priority} refused: {e}"
+
     def _run(self) -> None:
+        self._set_priority()
+        self._started.set()
         t0 = time.monotonic()
         k = 1
         while not self._stop.wait(max(0.0, t0 + k * self.period - time.monotonic())):

@@ -27,6 +27,8 @@ class PolicySpec:
     solve_only: bool = False
     # torch intra-op threads for inference (0: torch's default).
     torch_threads: int = 1
+    # Niceness the worker process adds to itself (process worker only).
+    nice: int = 0
 
 
 @dataclass(frozen=True)

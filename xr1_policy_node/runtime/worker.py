@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import multiprocessing as mp
+import os
 import queue
 import threading
 import time
@@ -53,11 +54,14 @@ class _Base:
 
 def _worker_main(conn, spec_json: str, shm_name: str, keys: list[str], shape: list[int]) -> None:
     """Entry point of the spawned worker process."""
+    spec = PolicySpec(**json.loads(spec_json))
+    if spec.nice > 0:
+        os.nice(spec.nice)  # before loading: the load is CPU-heavy too
     shm = shared_memory.SharedMemory(name=shm_name)
     images = np.ndarray((len(keys), *shape), dtype=np.uint8, buffer=shm.buf)
     try:
         try:
-            runner = JobRunner(PolicySpec(**json.loads(spec_json)))
+            runner = JobRunner(spec)
         except Exception as e:
             send_message(conn, {"kind": "load_error", "detail": f"{type(e).__name__}: {e}"})
             return
