@@ -1,10 +1,14 @@
 """`python -m xr1_policy_node.demo`: the sim bridge and the policy node, end to end.
 
-Starts `python -m sim_bridge --config config/sim.yaml` and `python -m xr1_policy_node --config
-config/node.yaml --checkpoint DIR` as subprocesses (a tiny random checkpoint is made when none
-is given), sends the task's instruction with the `topic pub` CLI, runs for a bounded time,
-prints a summary (commands published, status, task success) and stops everything cleanly.
-A random checkpoint moves the robot but does not solve the task: success needs trained weights.
+Starts `python -m sim_bridge --config SIM` and `python -m xr1_policy_node --config NODE
+--checkpoint DIR` as subprocesses, sends the task's instruction with the `topic pub` CLI, runs
+for a bounded time, prints a summary (commands published, status, task success) and stops
+everything cleanly.
+By default it serves the committed `checkpoints/xr1-small` (trained here) on the task variant
+and node params it was trained for (`checkpoints/sim_small.yaml`, `checkpoints/node_small.yaml`).
+`--tiny` serves a tiny random-initialised checkpoint made on the spot instead (with
+`config/sim.yaml` and `config/node.yaml`): it moves the robot through the whole stack but does
+not solve the task.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
+SMALL = ROOT / "checkpoints"  # the committed policy and the configs it is served with
 
 
 def make_tiny_checkpoint(out: str, robot_yaml: str | None = None, seed: int = 0) -> str:
@@ -125,7 +130,13 @@ class Monitor:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m xr1_policy_node.demo", description=__doc__)
-    ap.add_argument("--checkpoint", help="checkpoint dir (default: a tiny random one)")
+    ap.add_argument("--checkpoint", help="checkpoint dir (default: checkpoints/xr1-small)")
+    ap.add_argument("--tiny", action="store_true",
+                    help="serve a tiny random checkpoint made on the spot (cannot solve the task)")
+    ap.add_argument("--sim-config", help="default: checkpoints/sim_small.yaml for xr1-small, "
+                                         "else config/sim.yaml")
+    ap.add_argument("--node-config", help="default: checkpoints/node_small.yaml for xr1-small, "
+                                          "else config/node.yaml")
     ap.add_argument("--duration", type=float, default=30.0, help="wall seconds to run")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--instruction", help="default: the instruction of the sim's task")
@@ -133,21 +144,27 @@ def main(argv: list[str] | None = None) -> int:
                     help="extra argument for the node, e.g. --node-arg=--set --node-arg=worker=thread")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="xr1_demo_"))
-    ckpt = args.checkpoint
-    if not ckpt:
+    ckpt, sim_cfg, node_cfg = args.checkpoint, "config/sim.yaml", "config/node.yaml"
+    if args.tiny:
         ckpt = str(work / "tiny_checkpoint")
-        print(f"[demo] no checkpoint given: a tiny random one (seed 0) in {ckpt}", flush=True)
+        print(f"[demo] a tiny random checkpoint (seed 0) in {ckpt}", flush=True)
         make_tiny_checkpoint(ckpt)
+    elif not ckpt:
+        ckpt = str(SMALL / "xr1-small")
+        sim_cfg, node_cfg = str(SMALL / "sim_small.yaml"), str(SMALL / "node_small.yaml")
+        print(f"[demo] serving the committed {ckpt}", flush=True)
+    sim_cfg, node_cfg = args.sim_config or sim_cfg, args.node_config or node_cfg
     monitor = Monitor()
-    bridge, bridge_log = _start("sim_bridge", [PY, "-m", "sim_bridge", "--config",
-                                               "config/sim.yaml", "--seed", str(args.seed)], work)
+    bridge, bridge_log = _start("sim_bridge", [PY, "-m", "sim_bridge", "--config", sim_cfg,
+                                               "--seed", str(args.seed)], work)
     node, node_log = _start("xr1_policy_node", [PY, "-m", "xr1_policy_node", "--config",
-                                                "config/node.yaml", "--checkpoint", ckpt,
+                                                node_cfg, "--checkpoint", ckpt,
                                                 *args.node_arg], work)
     rc = 0
     try:
         deadline = time.monotonic() + 120
-        while monitor.status is None or monitor.status.mode_name == "":
+        # The task (latched /sim/task) names the instruction; the node must be up to take it.
+        while not monitor.task or monitor.status is None or monitor.status.mode_name == "":
             if time.monotonic() > deadline or bridge.poll() is not None or node.poll() is not None:
                 raise RuntimeError("bridge or node did not come up; see the logs")
             time.sleep(0.2)
@@ -194,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         monitor.close()
         summary.update(node_exit=node_rc, bridge_exit=bridge_rc)
         print("[demo] summary: " + json.dumps(summary, indent=1), flush=True)
-        if not summary["task_success"]:
+        if not summary["task_success"] and args.tiny:
             print("[demo] (no task success: expected with random weights)", flush=True)
     return rc
 

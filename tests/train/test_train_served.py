@@ -16,12 +16,13 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
 
 
-# Marginal, so not strict: the committed xr1-small made 11/20 held-out seeds through the node
-# and 3/5 on these on an idle machine; its predecessor went from 2/5 (idle) to 0/5 (loaded).
-# The serving path still runs in full; any exception other than an AssertionError (a
-# crash, a timeout) fails the test as usual.
+# Not strict, because the outcome is a draw: the committed xr1-small made 14/20 held-out seeds
+# through the node, and on these five 4/5 and 5/5 on an idle machine, 3/5 twice with a CPU hog
+# on the other core (at speed 1 and at speed 0.5). At p = 0.7 per episode, fewer than 3 of 5
+# come up about one run in six. The serving path still runs in full; any exception other than an
+# AssertionError (a crash, a timeout) fails the test as usual.
 @pytest.mark.xfail(strict=False, raises=AssertionError,
-                   reason="marginal: 3/5 measured idle, varies with machine load (issue 8)")
+                   reason="a draw: 3-5/5 measured, p = 0.7 per episode (issue 8)")
 def test_committed_checkpoint_succeeds_on_3_of_5_seeded_episodes(tmp_path):
     ckpt = ROOT / "checkpoints/xr1-small"
     assert (ckpt / "model.safetensors").is_file(), "the trained checkpoint is not committed"

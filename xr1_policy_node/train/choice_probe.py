@@ -1,0 +1,80 @@
+"""Which arm does a checkpoint move at each episode's first frame, compared with the expert?
+
+`python -m xr1_policy_node.train.choice_probe --checkpoint DIR --cache DIR [--val-episodes 8]`
+
+At an episode's first frame the robot stands at home, so its state says nothing about which
+cube to take: only the instruction and the images do. Later frames give it away (the arm
+that has started moving), which is why a policy can fit the data well and still not read the
+instruction. This probe integrates the flow from zero noise (as the node serves xr1-small)
+at every first frame of a dataset cache and counts how often the arm that moves most agrees
+with the expert's, per instruction colour and expert arm.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+
+import numpy as np
+
+LEFT_POS, RIGHT_POS = slice(0, 3), slice(7, 10)  # action layout v1 (robot.yaml)
+
+
+def moving_arm(actions: np.ndarray) -> str:
+    """'left' or 'right': the arm whose EE deltas over the chunk (H, D) are larger."""
+    a = np.asarray(actions)
+    return "left" if np.abs(a[:, LEFT_POS]).sum() > np.abs(a[:, RIGHT_POS]).sum() else "right"
+
+
+def probe(checkpoint: str, cache: str, val_episodes: int = 8) -> Counter:
+    import torch
+
+    from xr1_policy_node.data.dataset import load_cache
+    from xr1_policy_node.model.checkpoint import load_checkpoint
+    from xr1_policy_node.model.observation import Observation
+    from xr1_policy_node.model.prompt import Preprocessor
+    from xr1_policy_node.model.train import TrainBatch, Trainer
+
+    torch.set_num_threads(1)
+    data, _ = load_cache(cache)
+    model, norm, tokenizer = load_checkpoint(checkpoint)
+    model.eval()
+    trainer = Trainer(model, Preprocessor(model.cfg, tokenizer), norm)
+    n = len(data.instructions)
+    counts: Counter = Counter()
+    for ep in range(n):
+        i = int(np.flatnonzero(data.episode == ep)[0])
+        obs = Observation({c: data.images[c][i] for c in data.images}, data.states[i])
+        inputs, state, _, _ = trainer._inputs(TrainBatch([obs], [data.instructions[ep]],
+                                                         data.actions[i:i + 1], None))
+        noise = torch.zeros(1, model.cfg.chunk_size, model.cfg.action_dim)
+        with torch.inference_mode():
+            pred, _ = model.sample(inputs, state, noise)
+        expert = moving_arm(data.actions[i])
+        split = "val" if ep >= n - val_episodes else "train"
+        colour = next((w for w in data.instructions[ep].split() if w in ("red", "green")), "?")
+        agree = moving_arm(norm.denormalise_actions(pred.numpy())[0]) == expert
+        counts[(split, colour, expert, agree)] += 1
+    return counts
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--cache", required=True, help="dataset cache of the training run")
+    ap.add_argument("--val-episodes", type=int, default=8, help="as in the training run")
+    args = ap.parse_args(argv)
+    counts = probe(args.checkpoint, args.cache, args.val_episodes)
+    for split in ("train", "val"):
+        rows = {k[1:]: v for k, v in counts.items() if k[0] == split}
+        total = sum(rows.values())
+        agree = sum(v for k, v in rows.items() if k[2])
+        print(f"{split}: first-frame arm agrees with the expert in {agree}/{total}")
+        for colour, arm in sorted({k[:2] for k in rows}):
+            ok, bad = rows.get((colour, arm, True), 0), rows.get((colour, arm, False), 0)
+            print(f"  {colour:5s} cube, expert uses the {arm:5s} arm: {ok}/{ok + bad}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
