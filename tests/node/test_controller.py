@@ -239,7 +239,9 @@ def test_new_episode_after_a_sim_reset_starts_from_where_the_robot_is(rig_factor
     # command would drive it straight back to where the last episode ended.
     rig = rig_factory()
     rig.ctl.on_instruction(b"first", rig.now())
-    rig.run(3.0)
+    # The wave swings through home too: run until it is well away (on a loaded machine the
+    # worker may start late, so no fixed duration is far enough).
+    rig.run(20.0, until=lambda r: np.abs(r.q[PIDX] - DESC.home[PIDX]).max() > 0.15)
     ended = rig.q.copy()
     assert np.abs(ended[PIDX] - DESC.home[PIDX]).max() > 0.1, "the wave should leave home"
     rig.q = DESC.home.copy()  # the reset, then the bridge's instruction
