@@ -35,6 +35,9 @@ train-small: setup  ## record 240 expert demos (2 processes), train xr1-small fr
 	  --batch-size 16 --lr 3e-4 --seed 0 --ckpt-every 500 --val-every 500 --val-episodes 8 \
 	  --early-frames 1 --early-weight 300 --export checkpoints/xr1-small
 	$(PY) -m xr1_policy_node.train.choice_probe --checkpoint checkpoints/xr1-small --cache build/train_small/cache_v2
+	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_small.yaml --seeds 5000:5200 \
+	  --noise 0.01 --max-frames 1 --workers 2 --out build/first_frames_5000
+	$(PY) -m xr1_policy_node.train.choice_probe --checkpoint checkpoints/xr1-small --data build/first_frames_5000
 
 eval: setup       ## 20 held-out seeds, sim in the loop, with the committed checkpoint -> build/eval
 	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --out build/eval

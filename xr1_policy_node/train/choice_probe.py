@@ -1,6 +1,11 @@
 """Which arm does a checkpoint move at each episode's first frame, compared with the expert?
 
 `python -m xr1_policy_node.train.choice_probe --checkpoint DIR --cache DIR [--val-episodes 8]`
+`python -m xr1_policy_node.train.choice_probe --checkpoint DIR --data BAGS...`
+
+`--cache` probes the training run's own episodes (its last `--val-episodes` are held out);
+`--data` probes bags recorded with `data record --max-frames 1` from seeds training never
+saw, all of them held out.
 
 At an episode's first frame the robot stands at home, so its state says nothing about which
 cube to take: only the instruction and the images do. Later frames give it away (the arm
@@ -26,18 +31,29 @@ def moving_arm(actions: np.ndarray) -> str:
     return "left" if np.abs(a[:, LEFT_POS]).sum() > np.abs(a[:, RIGHT_POS]).sum() else "right"
 
 
-def probe(checkpoint: str, cache: str, val_episodes: int = 8) -> Counter:
+def probe(checkpoint: str, cache: str | None, val_episodes: int = 8, head: str = "flow",
+          data: list[str] | None = None) -> Counter:
     import torch
 
     from xr1_policy_node.data.dataset import load_cache
     from xr1_policy_node.model.checkpoint import load_checkpoint
+    from xr1_policy_node.model.choice import ChoiceHead
     from xr1_policy_node.model.observation import Observation
     from xr1_policy_node.model.prompt import Preprocessor
     from xr1_policy_node.model.train import TrainBatch, Trainer
 
     torch.set_num_threads(1)
-    data, _ = load_cache(cache)
     model, norm, tokenizer = load_checkpoint(checkpoint)
+    if data:
+        from xr1_policy_node.data.dataset import arrays_from_bags
+        from xr1_policy_node.data.reader import ReaderOptions
+
+        # first-frame bags: one sample each, and no episode got to "placed"
+        data, _ = arrays_from_bags(data, model.cfg, ReaderOptions(require_success=False,
+                                                                  min_samples=1))
+        val_episodes = len(data.instructions)
+    else:
+        data, _ = load_cache(cache)
     model.eval()
     trainer = Trainer(model, Preprocessor(model.cfg, tokenizer), norm)
     n = len(data.instructions)
@@ -49,7 +65,11 @@ def probe(checkpoint: str, cache: str, val_episodes: int = 8) -> Counter:
                                                          data.actions[i:i + 1], None))
         noise = torch.zeros(1, model.cfg.chunk_size, model.cfg.action_dim)
         with torch.inference_mode():
-            pred, _ = model.sample(inputs, state, noise)
+            if head == "choice":  # the Choice Policy head's best-scored candidate
+                prefix = model.encode_prefix(inputs, state)
+                pred = ChoiceHead.select(prefix.candidates, prefix.scores).float()
+            else:
+                pred, _ = model.sample(inputs, state, noise)
         expert = moving_arm(data.actions[i])
         split = "val" if ep >= n - val_episodes else "train"
         colour = next((w for w in data.instructions[ep].split() if w in ("red", "green")), "?")
@@ -61,12 +81,18 @@ def probe(checkpoint: str, cache: str, val_episodes: int = 8) -> Counter:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint", required=True)
-    ap.add_argument("--cache", required=True, help="dataset cache of the training run")
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--cache", help="dataset cache of the training run")
+    src.add_argument("--data", nargs="+", help="first-frame bags from unseen seeds")
     ap.add_argument("--val-episodes", type=int, default=8, help="as in the training run")
+    ap.add_argument("--head", choices=("flow", "choice"), default="flow",
+                    help="flow: from zero noise, as xr1-small is served")
     args = ap.parse_args(argv)
-    counts = probe(args.checkpoint, args.cache, args.val_episodes)
+    counts = probe(args.checkpoint, args.cache, args.val_episodes, args.head, args.data)
     for split in ("train", "val"):
         rows = {k[1:]: v for k, v in counts.items() if k[0] == split}
+        if not rows:
+            continue
         total = sum(rows.values())
         agree = sum(v for k, v in rows.items() if k[2])
         print(f"{split}: first-frame arm agrees with the expert in {agree}/{total}")
