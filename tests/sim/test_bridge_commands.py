@@ -72,7 +72,10 @@ def test_cmd_vel_moves_the_base_by_the_expected_distance(fast_bridge):
         js = list(probe.joint_states)
     ix, iy = ORDER.index("base_x"), ORDER.index("base_y")
     moving = [m for m in js if m.velocity[ix] > 0.1]
-    assert len(moving) > 100, "the base never moved"
+    # 3 s at 100 Hz is 300 states, but the probe receives best-effort at 3x real time beside
+    # /clock and drops some (CI once got 79): a few dozen span the motion well enough for
+    # the distance check below, which is the real one.
+    assert len(moving) > 30, f"the base barely moved: {len(moving)} of {len(js)} states moving"
     a, b = moving[0], moving[-1]
     dt = stamp_to_sec(b.header.stamp) - stamp_to_sec(a.header.stamp)
     moved = b.position[ix] - a.position[ix]
