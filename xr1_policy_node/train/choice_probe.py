@@ -22,13 +22,21 @@ from collections import Counter
 
 import numpy as np
 
-LEFT_POS, RIGHT_POS = slice(0, 3), slice(7, 10)  # action layout v1 (robot.yaml)
+
+def ee_position_slices(robot_yaml=None) -> dict[str, slice]:
+    """Arm -> slice of its EE position delta in the action vector, from the robot's layout."""
+    from xr1_policy_node.data.reader import DEFAULT_ROBOT
+    from xr1_policy_node.kinematics import RobotDescription
+
+    layout = RobotDescription.load(robot_yaml or DEFAULT_ROBOT).action_layout
+    return {e.arm: e.slice for e in layout.entries if e.kind == "ee_delta_pos"}
 
 
-def moving_arm(actions: np.ndarray) -> str:
+def moving_arm(actions: np.ndarray, ee_pos: dict[str, slice]) -> str:
     """'left' or 'right': the arm whose EE deltas over the chunk (H, D) are larger."""
     a = np.asarray(actions)
-    return "left" if np.abs(a[:, LEFT_POS]).sum() > np.abs(a[:, RIGHT_POS]).sum() else "right"
+    moved = {arm: np.abs(a[:, sl]).sum() for arm, sl in ee_pos.items()}
+    return "left" if moved["left"] > moved["right"] else "right"
 
 
 def probe(checkpoint: str, cache: str | None, val_episodes: int = 8, head: str = "flow",
@@ -56,6 +64,7 @@ def probe(checkpoint: str, cache: str | None, val_episodes: int = 8, head: str =
         data, _ = load_cache(cache)
     model.eval()
     trainer = Trainer(model, Preprocessor(model.cfg, tokenizer), norm)
+    ee_pos = ee_position_slices()
     n = len(data.instructions)
     counts: Counter = Counter()
     for ep in range(n):
@@ -70,10 +79,10 @@ def probe(checkpoint: str, cache: str | None, val_episodes: int = 8, head: str =
                 pred = ChoiceHead.select(prefix.candidates, prefix.scores).float()
             else:
                 pred, _ = model.sample(inputs, state, noise)
-        expert = moving_arm(data.actions[i])
+        expert = moving_arm(data.actions[i], ee_pos)
         split = "val" if ep >= n - val_episodes else "train"
         colour = next((w for w in data.instructions[ep].split() if w in ("red", "green")), "?")
-        agree = moving_arm(norm.denormalise_actions(pred.numpy())[0]) == expert
+        agree = moving_arm(norm.denormalise_actions(pred.numpy())[0], ee_pos) == expert
         counts[(split, colour, expert, agree)] += 1
     return counts
 
