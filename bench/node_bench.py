@@ -4,9 +4,9 @@ Runs the sim bridge and the policy node (tiny random checkpoint) as real process
 ways, side by side: the node idle (no inference); running with the inference worker in its
 own process (the default: control thread SCHED_FIFO); the same at normal priority
 (control_priority 0); at normal priority with the worker niced instead (worker_nice 10); and
-with the worker as a thread of the node (GIL shared with the control loop). The node's latency window is sized to hold every sample
-of the measuring window, so its p99 is over the whole window (thousands of periods), not
-over the last 200. The node runs on the wall clock here (use_sim_time false, time_base
+with the worker as a thread of the node (GIL shared with the control loop). The node's
+latency window is sized to the measuring window, so its p99 is over every period of it (2000
+at 20 s), not over the last 1000 only. The node runs on the wall clock here (use_sim_time false, time_base
 receive), so its timer is its own and not paced by the bridge's /clock; "image stamp" is
 then the image's receive time in the node. Figures are printed, never asserted.
 """

@@ -27,7 +27,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
-SMALL = ROOT / "checkpoints"  # the committed policy and the configs it is served with
+CHECKPOINTS = ROOT / "checkpoints"  # the committed policy and the configs it is served with
 
 
 def make_tiny_checkpoint(out: str, robot_yaml: str | None = None, seed: int = 0) -> str:
@@ -150,8 +150,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[demo] a tiny random checkpoint (seed 0) in {ckpt}", flush=True)
         make_tiny_checkpoint(ckpt)
     elif not ckpt:
-        ckpt = str(SMALL / "xr1-small")
-        sim_cfg, node_cfg = str(SMALL / "sim_small.yaml"), str(SMALL / "node_small.yaml")
+        ckpt = str(CHECKPOINTS / "xr1-small")
+        sim_cfg, node_cfg = (str(CHECKPOINTS / "sim_small.yaml"),
+                            str(CHECKPOINTS / "node_small.yaml"))
         print(f"[demo] serving the committed {ckpt}", flush=True)
     sim_cfg, node_cfg = args.sim_config or sim_cfg, args.node_config or node_cfg
     monitor = Monitor()

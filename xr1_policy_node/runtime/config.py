@@ -73,8 +73,8 @@ class NodeConfig:
     # Niceness added to the inference worker process (0..19). 0 by default: SCHED_FIFO already
     # lets the control thread preempt the worker, and a niced worker starves behind any other
     # busy process, so inference goes over budget and the node degrades (measured in the
-    # split-deployment test while a training run shared the machine). For machines where the
-    # control thread cannot get SCHED_FIFO.
+    # split-deployment test while a training run shared the machine). Without SCHED_FIFO it
+    # did not help the control period either (node bench: 14.9 ms p99 vs 14.7 ms unniced).
     worker_nice: int = 0
     # Follow /clock (sim time). Declared by rclpy itself; set here so one YAML says it all.
     use_sim_time: bool = False
