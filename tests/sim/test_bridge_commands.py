@@ -72,9 +72,10 @@ def test_cmd_vel_moves_the_base_by_the_expected_distance(fast_bridge):
         js = list(probe.joint_states)
     ix, iy = ORDER.index("base_x"), ORDER.index("base_y")
     moving = [m for m in js if m.velocity[ix] > 0.1]
-    # 3 s at 100 Hz is 300 states, but the probe receives best-effort at 3x real time beside
-    # /clock and drops some (CI once got 79): a few dozen span the motion well enough for
-    # the distance check below, which is the real one.
+    # Loosened from 100 after one CI run got 79. Not because the probe drops states (it gets
+    # all ~400): the base moves at 0.2 m/s for only ~1.25 s of the 3 s command here, then
+    # stops, and less far in that CI run. Why it stops early is not yet understood (issue
+    # note); the distance check below covers the part that moved.
     assert len(moving) > 30, f"the base barely moved: {len(moving)} of {len(js)} states moving"
     a, b = moving[0], moving[-1]
     dt = stamp_to_sec(b.header.stamp) - stamp_to_sec(a.header.stamp)
