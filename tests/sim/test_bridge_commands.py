@@ -61,9 +61,11 @@ def test_cmd_vel_moves_the_base_by_the_expected_distance(fast_bridge):
     with probe.lock:
         probe.joint_states.clear()
     t0 = probe.sim_time()
-    while probe.sim_time() - t0 < 3.0:  # 0.2 m/s forward for 3 s of sim time
+    # Backwards, away from the table: driving forward, the torso column meets the table top
+    # after 0.25 m (~1.25 s) and the base stops there.
+    while probe.sim_time() - t0 < 3.0:  # 0.2 m/s backwards for 3 s of sim time
         tw = Twist()
-        tw.linear.x = 0.2
+        tw.linear.x = -0.2
         probe.pub_twist.publish(tw)
         time.sleep(0.02)
     probe.pub_twist.publish(Twist())
@@ -71,16 +73,12 @@ def test_cmd_vel_moves_the_base_by_the_expected_distance(fast_bridge):
     with probe.lock:
         js = list(probe.joint_states)
     ix, iy = ORDER.index("base_x"), ORDER.index("base_y")
-    moving = [m for m in js if m.velocity[ix] > 0.1]
-    # Loosened from 100 after one CI run got 79. Not because the probe drops states (it gets
-    # all ~400): the base moves at 0.2 m/s for only ~1.25 s of the 3 s command here, then
-    # stops, and less far in that CI run. Why it stops early is not yet understood (issue
-    # note); the distance check below covers the part that moved.
-    assert len(moving) > 30, f"the base barely moved: {len(moving)} of {len(js)} states moving"
+    moving = [m for m in js if m.velocity[ix] < -0.1]
+    assert len(moving) > 100, f"the base barely moved: {len(moving)} of {len(js)} states moving"
     a, b = moving[0], moving[-1]
     dt = stamp_to_sec(b.header.stamp) - stamp_to_sec(a.header.stamp)
     moved = b.position[ix] - a.position[ix]
-    assert moved == pytest.approx(0.2 * dt, rel=0.05, abs=0.01), (moved, dt)
+    assert moved == pytest.approx(-0.2 * dt, rel=0.05, abs=0.01), (moved, dt)
     assert abs(b.position[iy] - a.position[iy]) < 0.01
     assert js[-1].velocity[ix] == pytest.approx(0.0, abs=0.01)  # stopped again
 
