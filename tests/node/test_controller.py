@@ -253,6 +253,28 @@ def test_new_episode_after_a_sim_reset_starts_from_where_the_robot_is(rig_factor
     assert np.abs(first[PIDX] - ended[PIDX]).max() > 0.1
 
 
+def test_after_the_clock_jumps_back_no_command_goes_to_the_old_pose(rig_factory):
+    # A restarted sim: its clock starts again at 0 and the robot is home. The node used to
+    # hold its last command for a tick after noticing the jump, and the robot moved back
+    # toward where the last episode ended; the next episode's first observation then showed
+    # that arm "already moving", and the policy picked it whatever the instruction said.
+    rig = rig_factory()
+    rig.ctl.on_instruction(b"first", rig.now())
+    rig.run(20.0, until=lambda r: np.abs(r.q[PIDX] - DESC.home[PIDX]).max() > 0.15)
+    ended = rig.q.copy()
+    assert np.abs(ended[PIDX] - DESC.home[PIDX]).max() > 0.1, "the wave should leave home"
+    rig.t0 = time.perf_counter()  # the sim restarts: its clock is back at 0 ...
+    rig.q = DESC.home.copy()  # ... and the robot is home
+    n = len(rig.log)
+    rig.run(0.3)
+    assert len(rig.log) > n, "the node never commanded again after the jump"
+    assert "time_jump" in rig.ctl.faults(rig.now())
+    first = rig.log[n][1]  # the first command after the jump holds home, at rest ...
+    assert np.abs(first.positions[PIDX] - DESC.home[PIDX]).max() < 1e-6
+    assert np.abs(first.velocities[PIDX]).max() < 1e-6
+    _check_continuous(rig.log[n:])  # ... and the motion goes on smoothly from there
+
+
 def test_empty_instruction_pauses_and_bad_ones_are_rejected(rig_factory):
     rig = rig_factory()
     rig.ctl.on_instruction(b"go", rig.now())
