@@ -29,11 +29,16 @@ train-small: setup  ## record 240 expert demos (2 processes), train xr1-small fr
 	  --cache build/train_small/cache_v2 --steps 8000 --batch-size 16 --lr 1e-3 --seed 0 \
 	  --ckpt-every 500 --val-every 500 --val-episodes 8 --keep-every 2000 --max-minutes 44 \
 	  --early-frames 8 --early-weight 6
-	# stage 2, the decision: first frames drawn 300x (the arm is chosen there; see checkpoints/README.md)
+	# stage 2, the decision: first frames drawn 1500x (the arm is chosen there; see checkpoints/README.md)
 	$(PY) -m xr1_policy_node.train --data build/demos_v2 --init build/train_small/run_v2/last \
 	  --out build/train_small/run_v2_decision --cache build/train_small/cache_v2 --steps 1000 \
 	  --batch-size 16 --lr 3e-4 --seed 0 --ckpt-every 500 --val-every 500 --val-episodes 8 \
-	  --early-frames 1 --early-weight 300 --export checkpoints/xr1-small
+	  --early-frames 1 --early-weight 1500
+	# stage 3, the skill back: stage 1's sampling at a low learning rate
+	$(PY) -m xr1_policy_node.train --data build/demos_v2 --init build/train_small/run_v2_decision/last \
+	  --out build/train_small/run_v2_polish --cache build/train_small/cache_v2 --steps 1000 \
+	  --batch-size 16 --lr 1e-4 --seed 0 --ckpt-every 500 --val-every 500 --val-episodes 8 \
+	  --early-frames 8 --early-weight 6 --export checkpoints/xr1-small
 	$(PY) -m xr1_policy_node.train.choice_probe --checkpoint checkpoints/xr1-small --cache build/train_small/cache_v2
 	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_small.yaml --seeds 5000:5200 \
 	  --noise 0.01 --max-frames 1 --workers 2 --out build/first_frames_5000

@@ -16,13 +16,6 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
 
 
-# Not strict, because the outcome is a draw: the committed xr1-small made 14/20 held-out seeds
-# through the node, and on these five 4/5 and 5/5 on an idle machine, 3/5 twice with a CPU hog
-# on the other core (at speed 1 and at speed 0.5). At p = 0.7 per episode, fewer than 3 of 5
-# come up about one run in six. The serving path still runs in full; any exception other than an
-# AssertionError (a crash, a timeout) fails the test as usual.
-@pytest.mark.xfail(strict=False, raises=AssertionError,
-                   reason="a draw: 3-5/5 measured, p = 0.7 per episode (issue 8)")
 def test_committed_checkpoint_succeeds_on_3_of_5_seeded_episodes(tmp_path):
     ckpt = ROOT / "checkpoints/xr1-small"
     assert (ckpt / "model.safetensors").is_file(), "the trained checkpoint is not committed"
