@@ -22,11 +22,11 @@ test: setup       ## the whole test suite (what CI runs)
 bench: setup      ## benchmark figures and ratios; also writes bench/results.json
 	$(PY) -m bench
 
-train-small: setup  ## record 240 expert demos (2 processes), train xr1-small from scratch (~45 min on 1 core) -> checkpoints/xr1-small
+train-small: setup  ## record 240 expert demos (2 processes), train xr1-small from scratch (42 min on 1 core) -> checkpoints/xr1-small
 	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_small.yaml --seeds 3000:3240 \
 	  --noise 0.01 --workers 2 --out build/demos_v2
 	$(PY) -m xr1_policy_node.train --data build/demos_v2 --init xr1-small --out build/train_small/run_v2 \
-	  --cache build/train_small/cache_v2 --steps 8000 --batch-size 16 --lr 1e-3 --seed 0 \
+	  --cache build/train_small/cache_v2 --steps 7000 --batch-size 16 --lr 1e-3 --seed 0 \
 	  --ckpt-every 500 --val-every 500 --val-episodes 8 --keep-every 2000 --max-minutes 44 \
 	  --early-frames 8 --early-weight 6
 	# stage 2, the decision: first frames drawn 1500x (the arm is chosen there; see checkpoints/README.md)
