@@ -124,8 +124,12 @@ class Monitor:
         self.commands += 1
 
     def close(self) -> None:
+        # Stop the spin thread before the interpreter exits: a daemon thread still inside
+        # spin_once at exit aborted the process ("terminate called without an active exception").
+        self.exe.shutdown()
         self.node.destroy_node()
         self.ctx.try_shutdown()
+        self.thread.join(timeout=2)
 
 
 def main(argv: list[str] | None = None) -> int:
