@@ -234,16 +234,22 @@ def test_new_instruction_new_episode_after_smooth_stop(rig_factory):
     _check_continuous(rig.log)
 
 
-def test_new_episode_after_a_sim_reset_starts_from_where_the_robot_is(rig_factory):
-    # A sim reset teleports the robot home with no gap in joint_states; holding the old
-    # command would drive it straight back to where the last episode ended.
-    rig = rig_factory()
+def _wave_away_from_home(rig) -> np.ndarray:
+    """Start an episode and run until the wave is well away from home; the posture there."""
     rig.ctl.on_instruction(b"first", rig.now())
     # The wave swings through home too: run until it is well away (on a loaded machine the
     # worker may start late, so no fixed duration is far enough).
     rig.run(20.0, until=lambda r: np.abs(r.q[PIDX] - DESC.home[PIDX]).max() > 0.15)
     ended = rig.q.copy()
     assert np.abs(ended[PIDX] - DESC.home[PIDX]).max() > 0.1, "the wave should leave home"
+    return ended
+
+
+def test_new_episode_after_a_sim_reset_starts_from_where_the_robot_is(rig_factory):
+    # A sim reset teleports the robot home with no gap in joint_states; holding the old
+    # command would drive it straight back to where the last episode ended.
+    rig = rig_factory()
+    ended = _wave_away_from_home(rig)
     rig.q = DESC.home.copy()  # the reset, then the bridge's instruction
     rig.ctl.on_instruction(b"second", rig.now())
     n = len(rig.log)
@@ -259,10 +265,7 @@ def test_after_the_clock_jumps_back_no_command_goes_to_the_old_pose(rig_factory)
     # toward where the last episode ended; the next episode's first observation then showed
     # that arm "already moving", and the policy picked it whatever the instruction said.
     rig = rig_factory()
-    rig.ctl.on_instruction(b"first", rig.now())
-    rig.run(20.0, until=lambda r: np.abs(r.q[PIDX] - DESC.home[PIDX]).max() > 0.15)
-    ended = rig.q.copy()
-    assert np.abs(ended[PIDX] - DESC.home[PIDX]).max() > 0.1, "the wave should leave home"
+    _wave_away_from_home(rig)
     rig.t0 = time.perf_counter()  # the sim restarts: its clock is back at 0 ...
     rig.q = DESC.home.copy()  # ... and the robot is home
     n = len(rig.log)

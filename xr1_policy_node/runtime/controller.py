@@ -86,9 +86,6 @@ class Controller:
         self._details: dict[str, str] = {}
         self._resync = True
         self._resync_after = -math.inf  # only a joint state received after this counts
-        # After the clock jumped back (a restarted sim or robot) the last command is void: the
-        # robot may be anywhere. Command nothing until a measured state re-seeds the motion.
-        self._blind = False
         self._last_now: float | None = None
         # Inference bookkeeping.
         self._next_request = 1
@@ -162,10 +159,10 @@ class Controller:
             self.estop = True
             self._drop_chunk()
             self._inflight = None
-            if first and self.motion.seeded:
-                self.motion.freeze()
-            if self._blind or not self.motion.seeded:
+            if not self.motion.seeded:
                 return None  # the next tick holds where the robot is measured to be
+            if first:
+                self.motion.freeze()
             return self._emit(now, self.motion.hold_command(), hold=True)
         self.estop = False
         return None
@@ -223,11 +220,11 @@ class Controller:
             # moved by hand), take the measured posture as the command: holding the old one
             # would drive it back there. After a mere delivery gap keep the smooth motion.
             q = self.buffer.latest_q()
-            if self._blind or not self.motion.seeded or self.motion.distance(q) > RESYNC_DISTANCE:
+            if not self.motion.seeded or self.motion.distance(q) > RESYNC_DISTANCE:
                 self._drop_chunk()
                 self.motion.seed(q)
-            self._resync = self._blind = False
-        if self._blind or not self.motion.seeded:
+            self._resync = False
+        if not self.motion.seeded:
             return None
 
         mode = self.mode(now)
@@ -319,7 +316,9 @@ class Controller:
         self._pending_chunk = None
         self._episode_start = min(self._episode_start, now)
         self._resync, self._resync_after = True, -math.inf
-        self._blind = True
+        # The last command is void (a restarted sim or robot may be anywhere): command nothing
+        # until a measured state from the new time line seeds the motion, as at start-up.
+        self.motion.unseed()
 
     def _drop_chunk(self) -> None:
         if self.scheduler.chunk is not None:

@@ -58,6 +58,11 @@ class MotionStage:
         self._guard.reset(self._pos)
         self._stopping = False
 
+    def unseed(self) -> None:
+        """Forget the commanded posture (the robot may be anywhere): nothing to command until
+        the next seed()."""
+        self._pos = None
+
     def distance(self, q: np.ndarray) -> float:
         """Largest |measured - commanded| over the position joints."""
         return float(np.max(np.abs(np.asarray(q)[self._pidx] - self._pos)))
