@@ -196,3 +196,39 @@ def test_smoother_rejects_bad_waypoints(desc) -> None:
         s.set_waypoint(np.array(desc.home[desc.indices(desc.position_joints)]), min_duration=-1)
     pos, vel, acc = s.update()  # still fine: at rest at home
     assert np.isfinite(pos).all() and not vel.any()
+
+
+def test_workspace_limit_never_creates_motion(desc, solver: ChunkSolver) -> None:
+    """An arm already outside the box with zero deltas stays put; deltas back inside are
+    followed; deltas further out stop at the limit (the box never pulls a still arm)."""
+    from xr1_policy_node.kinematics.safety import ClampCounter, EETargetLimiter
+
+    lim = EETargetLimiter(desc.safety)
+    ref = np.eye(4)
+    ref[:3, 3] = [0.5, 0.0, desc.safety.workspace_min[2] - 0.1]  # 10 cm below the box
+    targets = np.repeat(ref[None], 3, axis=0)
+    targets[1, 2, 3] += 0.02  # back toward the box
+    targets[2, 2, 3] -= 0.03  # further out than step 1
+    c = ClampCounter()
+    out = lim.clamp("left", targets, ref, c)
+    assert out[0, 2, 3] == ref[2, 3]  # still: not pulled up into the box
+    assert out[1, 2, 3] == pytest.approx(ref[2, 3] + 0.02)  # back in: followed
+    assert out[2, 2, 3] == pytest.approx(ref[2, 3] + 0.02)  # further out: held where it was
+    assert c["workspace:left"] == 1
+
+    rng = np.random.default_rng(7)
+    lo, hi = desc.limits.lower.copy(), desc.limits.upper.copy()
+    lo[~np.isfinite(lo)], hi[~np.isfinite(hi)] = 0.0, 0.0
+    tried = 0
+    zero = np.zeros((H, desc.action_layout.dim))  # every EE delta zero: nothing is commanded
+    while tried < 15:
+        q = desc.home.copy()
+        arm = desc.indices(desc.groups["left_arm"])
+        q[arm] = rng.uniform(lo[arm], hi[arm])
+        p = solver.model.ee_poses(q)["left"][:3, 3]
+        if np.all((p >= desc.safety.workspace_min) & (p <= desc.safety.workspace_max)):
+            continue
+        tried += 1
+        jc = solver.solve(zero, q, q)
+        moved = max(np.linalg.norm(solver.model.ee_poses(x)["left"][:3, 3] - p) for x in jc.positions)
+        assert moved < 2e-3, (q[arm], p, moved, jc.clamps)

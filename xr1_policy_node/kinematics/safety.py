@@ -33,7 +33,13 @@ class ClampCounter(Counter):
 
 
 class EETargetLimiter:
-    """Clamps (H, 4, 4) EE targets of one arm into the workspace box and the per-step limits."""
+    """Clamps (H, 4, 4) EE targets of one arm to the workspace box and the per-step limits.
+
+    The box stops motion that goes further out; it never pulls an arm somewhere else. Per axis
+    the bound is the box widened to the previous target (the reference pose at step 0): an arm
+    already outside may stay where it is or come back in, but not go further out (as MoveIt
+    Servo halts toward a limit). Clamping into the box instead moved still arms by up to 15 cm.
+    """
 
     def __init__(self, spec: SafetySpec) -> None:
         self.spec = spec
@@ -46,7 +52,8 @@ class EETargetLimiter:
         for i in range(len(out)):
             T = out[i]
             p = T[:3, 3]
-            pc = np.clip(p, sp.workspace_min, sp.workspace_max)
+            pc = np.clip(p, np.minimum(sp.workspace_min, prev[:3, 3]),
+                         np.maximum(sp.workspace_max, prev[:3, 3]))
             if not np.array_equal(pc, p):
                 counter[f"workspace:{arm}"] += 1
                 T[:3, 3] = pc
