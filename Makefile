@@ -22,7 +22,9 @@ test: setup       ## the whole test suite (what CI runs)
 bench: setup      ## benchmark figures and ratios; also writes bench/results.json
 	$(PY) -m bench
 
-train-small: setup  ## record 240 expert demos (2 processes), train xr1-small from scratch (42 min on 1 core) -> checkpoints/xr1-small
+# On the release's DiT since format 2; its first retrain made 28/40 held-out episodes, below the
+# committed format-1 checkpoint's 38/40 (checkpoints/README.md): review before committing its output.
+train-small: setup  ## record 240 expert demos (2 processes), train xr1-small from scratch (44 min on 1 core) -> checkpoints/xr1-small
 	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_small.yaml --seeds 3000:3240 \
 	  --noise 0.01 --workers 2 --out build/demos_v2
 	$(PY) -m xr1_policy_node.train --data build/demos_v2 --init xr1-small --out build/train_small/run_v2 \

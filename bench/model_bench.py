@@ -77,19 +77,28 @@ def stages(cfg: XR1Config, device: str, repeats: int = REPEATS, side: int = 224)
 
 
 @torch.no_grad()
-def cached_vs_recompute(cfg: XR1Config, device: str, repeats: int = REPEATS) -> dict[str, float]:
+def cached_vs_recompute(cfg: XR1Config, device: str, repeats: int = REPEATS,
+                        compiled: bool = False) -> dict[str, float]:
+    """Prefix + 5 steps: eager (every step a DiT pass from scratch), the fast path (positions,
+    masks and the 5 adaLN inputs once), optionally compiled, and a VLM pass at every step."""
     model = _model(cfg, device)
     pre = Preprocessor(cfg, load_tokenizer())
     obs = _obs(cfg, 2)
     inputs = pre.batch([(obs.images, "open the drawer")]).to(device, model.dtype)
     state = torch.from_numpy(obs.state)[None].to(device)
     noise = torch.randn(1, cfg.chunk_size, cfg.action_dim, device=device)
-    times: dict[str, list[float]] = {"cached": [], "recompute": []}
+    times: dict[str, list[float]] = {"cached": [], "cached_eager": [], "recompute": []}
+    if compiled:
+        fast = _model(cfg, device)
+        fast.load_state_dict(model.state_dict())
+        fast.compile_dit(dynamic=False, mode="max-autotune-no-cudagraphs")
+        times["cached_compiled"] = []
     for i in range(repeats + 2):  # interleaved, so machine load hits both alike
         for name in times:
             _sync(device)
             t = time.perf_counter()
-            model.sample(inputs, state, noise, recompute_prefix=name == "recompute")
+            (fast if name == "cached_compiled" else model).sample(
+                inputs, state, noise, recompute_prefix=name == "recompute", fast=name != "cached_eager")
             _sync(device)
             if i >= 2:
                 times[name].append(time.perf_counter() - t)
@@ -97,6 +106,7 @@ def cached_vs_recompute(cfg: XR1Config, device: str, repeats: int = REPEATS) -> 
     for name, xs in times.items():
         out[f"{name}_ms"] = _median_ms(xs)
         out[f"{name}_min_ms"] = round(1000 * min(xs), 3)
+    out["eager_over_fast"] = round(out["cached_eager_ms"] / out["cached_ms"], 2)
     out["recompute_over_cached"] = round(out["recompute_ms"] / out["cached_ms"], 2)
     out["recompute_over_cached_min"] = round(out["recompute_min_ms"] / out["cached_min_ms"], 2)
     return out
@@ -111,7 +121,7 @@ def dit_step_vs_cache_length(cfg: XR1Config, device: str, lengths=(64, 256, 1024
     gen = torch.Generator(device=device).manual_seed(0)
     state = torch.zeros(1, cfg.state_dim, device=device)
     x = torch.randn(1, cfg.chunk_size, cfg.action_dim, device=device)
-    tau = torch.full((1, cfg.chunk_size), 0.4, device=device)
+    tau = torch.full((1,), 0.4, device=device)
     out = {}
     for length in lengths:
         shape = (1, text.num_key_value_heads, length, text.head_dim)
@@ -146,7 +156,7 @@ def run() -> dict:
         results["gpu"] = torch.cuda.get_device_name(0)
         big = get_preset("xr1-5b")  # random weights, bf16, 3 cameras 224x224 (49 tokens each)
         results["xr1_5b_gpu_3cam"] = stages(big, "cuda", repeats=20)
-        results["xr1_5b_gpu_3cam_cache"] = cached_vs_recompute(big, "cuda", repeats=10)
+        results["xr1_5b_gpu_3cam_cache"] = cached_vs_recompute(big, "cuda", repeats=10, compiled=True)
         results["xr1_5b_gpu_dit_step_vs_cache_len"] = dit_step_vs_cache_length(big, "cuda")
         results["xr1_5b_gpu_3cam_400x400"] = stages(big, "cuda", repeats=20, side=400)
     else:

@@ -17,18 +17,16 @@ torch.set_num_threads(1)
 
 
 def make_model(cfg: XR1Config, seed: int = 0, scramble: bool = True) -> XR1Model:
-    """A tiny model; `scramble` replaces adaLN-Zero's zeros so the DiT output is not trivially 0."""
+    """A tiny model; `scramble` scales up the DiT's output and timestep projections, whose
+    0.02-std init would give velocities too small for the tests to tell apart."""
     torch.manual_seed(seed)
     model = XR1Model(cfg).eval()
     if scramble:
         gen = torch.Generator().manual_seed(seed + 1)
         ex = model.action_expert
         with torch.no_grad():
-            for p in [*ex.modulation.parameters(), *ex.final_modulation.parameters(),
-                      *ex.action_out.parameters()]:
+            for p in [*ex.action_output_layer.parameters(), *ex.t_projector.parameters()]:
                 p.copy_(torch.randn(p.shape, generator=gen) * 0.2)
-            for layer in ex.layers:
-                layer.ada_table.copy_(torch.randn(layer.ada_table.shape, generator=gen) * 0.2)
     return model
 
 

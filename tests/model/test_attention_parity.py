@@ -13,25 +13,35 @@ EXTRA = " then place it gently in the blue bowl"
 
 
 def _vlm_as_dit(model) -> ActionExpert:
-    """An action expert with the VLM's widths, its layer weights and identity modulation."""
+    """An action expert with the VLM's widths, its layer weights and identity modulation.
+
+    The DiT's fused qkv has one K/V head per query head, the VLM's k/v projections are grouped:
+    repeating each KV head's rows over its query group is the same attention (GQA).
+    """
     text = model.model.config.text_config
     dit = ActionExpert(
         DiTConfig(hidden_size=text.hidden_size, intermediate_size=text.intermediate_size,
-                  num_attention_heads=text.num_attention_heads, time_freq_dim=32, cond_dim=32),
+                  num_attention_heads=text.num_attention_heads, time_freq_dim=32),
         text, model.cfg.action_dim, model.cfg.state_dim,
     ).eval()
+    group = text.num_attention_heads // text.num_key_value_heads
+    hd = text.head_dim
     with torch.no_grad():
         for mine, theirs in zip(dit.layers, model.model.language_model.layers, strict=True):
             at, mlp = theirs.self_attn, theirs.mlp
-            for name in ("q_proj", "k_proj", "v_proj", "o_proj", "q_norm", "k_norm"):
-                getattr(mine, name).load_state_dict(getattr(at, name).state_dict())
+            k, v = (w.view(-1, hd, w.shape[1]).repeat_interleave(group, 0).reshape(-1, w.shape[1])
+                    for w in (at.k_proj.weight, at.v_proj.weight))
+            mine.attn.qkv_proj.weight.copy_(torch.cat([at.q_proj.weight, k, v]))
+            mine.attn.qkv_proj.bias.zero_()
+            for name in ("o_proj", "q_norm", "k_norm"):
+                getattr(mine.attn, name).load_state_dict(getattr(at, name).state_dict())
             for name in ("gate_proj", "up_proj", "down_proj"):
-                getattr(mine, name).load_state_dict(getattr(mlp, name).state_dict())
+                getattr(mine.mlp, name).load_state_dict(getattr(mlp, name).state_dict())
             mine.input_layernorm.load_state_dict(theirs.input_layernorm.state_dict())
-            mine.post_attention_layernorm.load_state_dict(theirs.post_attention_layernorm.state_dict())
-            mine.ada_table.zero_()
-            mine.ada_table[2] = 1.0  # attention gate
-            mine.ada_table[5] = 1.0  # MLP gate
+            mine.post_layernorm.load_state_dict(theirs.post_attention_layernorm.state_dict())
+            mine.adaln_table.zero_()
+            mine.adaln_table[2] = 1.0  # attention gate
+            mine.adaln_table[5] = 1.0  # MLP gate
     return dit
 
 
@@ -50,11 +60,17 @@ def _full_forward(model, inputs, extra_ids: torch.Tensor, row: int) -> torch.Ten
 
 
 def _dit_forward(model, dit, prefix, extra_ids, start_pos) -> torch.Tensor:
-    b = start_pos.shape[0]
+    """The DiT's layers (zero timestep conditioning) over token embeddings, causal, no gap."""
+    b, t = start_pos.shape[0], len(extra_ids)
     x = model.model.get_input_embeddings()(extra_ids)[None].expand(b, -1, -1)
-    cond = torch.zeros(b, len(extra_ids), 32)
-    h = dit.backbone(x, cond, prefix.kv, start_pos, prefix.ctx_mask, causal=True)
-    return model.model.language_model.norm(h)
+    pos = start_pos[:, None] + torch.arange(t)
+    rope = dit.rotary(x, pos[None].expand(3, b, t))
+    mask = ActionExpert.attention_mask(prefix.kv[0][0].shape[2], b, t - 2, prefix.ctx_mask, None,
+                                       torch.zeros(b, dtype=torch.long), x.device)
+    cond = torch.zeros(b, 6, x.shape[-1])
+    for layer, kv in zip(dit.layers, prefix.kv, strict=True):
+        x = layer(x, cond, rope, kv, mask)
+    return model.model.language_model.norm(x)
 
 
 @torch.no_grad()

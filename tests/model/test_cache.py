@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from .conftest import make_obs
@@ -37,7 +38,7 @@ def test_cache_bit_identical_after_all_steps(model, pre, cfg):
 @torch.no_grad()
 def test_cached_equals_recompute_per_step(model, pre, cfg):
     inputs, state, noise = _setup(model, pre, cfg, seed=1)
-    cached, _ = model.sample(inputs, state, noise)
+    cached, _ = model.sample(inputs, state, noise, fast=False)  # the same per-step arithmetic
     recomputed, _ = model.sample(inputs, state, noise, recompute_prefix=True)
     assert torch.equal(cached, recomputed)
     assert not torch.equal(cached, noise)  # the steps did move the sample
@@ -75,3 +76,46 @@ def test_dit_output_depends_on_context(model, pre, cfg):
     a, _ = model.sample(inputs, state, noise)
     b, _ = model.sample(other, state, noise)
     assert (a - b).abs().max() > 1e-4
+
+
+@torch.no_grad()
+def test_fast_path_equals_eager(model, pre, cfg):
+    """The fast path (positions, masks, tokens and the 5 adaLN inputs computed once; the step
+    compiled) gives the eager chunk: every step a DiT pass from scratch."""
+    from .conftest import make_obs as _obs
+
+    obs = _obs(cfg, 12)
+    inputs = pre.batch([(obs.images, "stack the cups")])
+    state = torch.from_numpy(obs.state)[None]
+    noise = torch.randn(1, cfg.chunk_size, cfg.action_dim, generator=torch.Generator().manual_seed(1))
+    fixed = torch.randn(1, 4, cfg.action_dim)
+    eager, prefix = model.sample(inputs, state, noise, fixed, fast=False)
+    fast, _ = model.sample(None, state, noise, fixed, prefix=prefix)
+    assert torch.allclose(fast, eager, atol=1e-5), (fast - eager).abs().max()
+    import copy
+
+    compiled = copy.deepcopy(model)
+    compiled.compile_dit(dynamic=False)
+    out, _ = compiled.sample(None, state, noise, fixed, prefix=prefix)
+    assert torch.allclose(out, eager, atol=1e-4), (out - eager).abs().max()
+
+
+@torch.no_grad()
+def test_a_prompt_padded_to_a_fixed_length_gives_the_same_chunk(model, pre, cfg):
+    """Static shapes for compiled / graphed serving: left padding to prompt_length is masked."""
+    from xr1_policy_node.model.prompt import Preprocessor
+
+    from .conftest import make_obs as _obs
+
+    obs = _obs(cfg, 13)
+    state = torch.from_numpy(obs.state)[None]
+    noise = torch.randn(1, cfg.chunk_size, cfg.action_dim, generator=torch.Generator().manual_seed(2))
+    plain = pre.batch([(obs.images, "stack the cups")])
+    n = plain.input_ids.shape[1]
+    fixed = Preprocessor(cfg.replace(prompt_length=n + 37), pre.tok).batch([(obs.images, "stack the cups")])
+    assert fixed.input_ids.shape[1] == n + 37 and int(fixed.attention_mask.sum()) == n
+    a, _ = model.sample(plain, state, noise)
+    b, _ = model.sample(fixed, state, noise)
+    assert torch.allclose(a, b, atol=1e-4), (a - b).abs().max()
+    with pytest.raises(ValueError, match="exceeds prompt_length"):
+        Preprocessor(cfg.replace(prompt_length=n - 1), pre.tok).batch([(obs.images, "stack the cups")])

@@ -120,10 +120,10 @@ def test_truncated_weights_fail_clearly(ckpt, tmp_path):
 def test_shape_mismatch_names_file_and_tensor(ckpt, tmp_path):
     d = _copy(ckpt, tmp_path)
     sd = load_file(str(d / "model.safetensors"))
-    key = "action_expert.layers.2.q_proj.weight"
+    key = "action_expert.layers.2.attn.qkv_proj.weight"
     sd[key] = sd[key][:, :-1].contiguous()
     save_file(sd, str(d / "model.safetensors"))
-    with pytest.raises(CheckpointError, match=rf"model\.safetensors: tensor {key} has shape \(32, 31\)"):
+    with pytest.raises(CheckpointError, match=rf"model\.safetensors: tensor {key} has shape \(96, 31\)"):
         load_checkpoint(d)
 
 
@@ -145,7 +145,7 @@ def test_config_mismatch_with_weights(ckpt, tmp_path):
     """A config that disagrees with the tensors (wider DiT) fails on the first tensor."""
     d = _copy(ckpt, tmp_path)
     doc = json.loads((d / "config.json").read_text())
-    doc["config"]["dit"]["hidden_size"] = 64
+    doc["config"]["dit"].update(hidden_size=64, num_attention_heads=4)
     (d / "config.json").write_text(json.dumps(doc))
     with pytest.raises(CheckpointError, match=r"model\.safetensors: tensor action_expert\.\S+ has shape"):
         load_checkpoint(d)

@@ -17,7 +17,7 @@ def test_euler_lands_on_the_point_mass_flow():
     a = torch.randn(2, 30, 19, dtype=torch.float64, generator=gen)
     x0 = torch.randn(2, 30, 19, dtype=torch.float64, generator=gen)
     for steps, dt in ((5, 0.2), (10, 0.1), (4, 0.25)):
-        field = lambda x, tau, i: (a - x) / (1 - tau[..., None].double())  # noqa: E731
+        field = lambda x, tau, i: (a - x) / (1 - tau[:, None, None].double())  # noqa: E731
         out = euler_integrate(field, x0, steps, dt)
         assert torch.allclose(out, a, atol=1e-6)
         assert not torch.allclose(euler_integrate(field, x0, steps - 1, dt), a, atol=1e-2)
@@ -28,8 +28,8 @@ def test_euler_is_the_left_riemann_sum():
     seen = []
 
     def field(x, tau, i):
-        seen.append((i, tau[0, 0].item()))
-        return c * tau[..., None].double()
+        seen.append((i, tau[0].item()))
+        return c * tau[:, None, None].double()
 
     out = euler_integrate(field, torch.zeros_like(c), 5, 0.2)
     # sum_i dt * c * tau_i with tau_i = 0, .2, .4, .6, .8 -> 0.4 c (not the integral 0.5 c)
@@ -38,19 +38,19 @@ def test_euler_is_the_left_riemann_sum():
     assert np.allclose([t for _, t in seen], [0.0, 0.2, 0.4, 0.6, 0.8])
 
 
-def test_fixed_prefix_held_and_flagged_clean():
+def test_fixed_prefix_held_and_one_tau_per_sample():
     fixed = torch.randn(3, 4, 19)
     taus = []
 
     def field(x, tau, i):
         taus.append(tau.clone())
-        return torch.ones_like(x) * 7.0
+        return torch.ones_like(x) * 7.0  # a field that does not zero the prefix
 
     out = euler_integrate(field, torch.randn(3, 30, 19), 5, 0.2, fixed=fixed)
     assert torch.equal(out[:, :4], fixed)
     for i, tau in enumerate(taus):
-        assert torch.all(tau[:, :4] == 1.0)
-        assert torch.allclose(tau[:, 4:], torch.full_like(tau[:, 4:], 0.2 * i))
+        assert tau.shape == (3,)  # the release's convention: one flow time per sample
+        assert torch.allclose(tau, torch.full((3,), 0.2 * i))
 
 
 def test_tau_distribution():

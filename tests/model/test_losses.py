@@ -63,3 +63,23 @@ def test_ntp_loss_matches_hand_computed_cross_entropy():
     e1 = -(0.0 - math.log(math.exp(2) + 2))
     e2 = -(0.0 - math.log(math.exp(1) + 2))
     assert math.isclose(ntp_loss(logits, labels).item(), (e1 + e2) / 2, rel_tol=1e-6)
+
+
+def test_release_flow_loss_weights_and_excluded_dims():
+    from xr1_policy_node.model.losses import release_flow_loss
+
+    g = torch.Generator().manual_seed(0)
+    pred, target = torch.randn(3, 24, 19, generator=g), torch.randn(3, 24, 19, generator=g)
+    mask = torch.ones(3, 24, 19)
+    ones = torch.ones_like(pred)
+    base = release_flow_loss(pred, target, mask, ones, [14, 15, 16])
+    assert torch.isclose(base.mse, (pred - target).pow(2).mean())
+    moved = pred.clone()
+    moved[:, :, 15] += 1.0  # an excluded (base) dim: the MSE sees it, the FFT term does not
+    other = release_flow_loss(moved, target, mask, ones, [14, 15, 16])
+    assert other.mse > base.mse and torch.isclose(other.fft, base.fft)
+    # a uniform weight is normalised away; the clamp bounds any element's weight to [0.5, 5]
+    assert torch.isclose(release_flow_loss(pred, target, mask, 7 * ones, [14]).mse, base.mse)
+    spiky = ones.clone()
+    spiky[0, 0, 0] = 1e6
+    assert release_flow_loss(pred, target, mask, spiky, [14]).mse < 5 * base.mse + 1e-6

@@ -187,7 +187,7 @@ def test_non_finite_output_is_raised_not_returned(cfg, tokenizer, where):
     model = make_model(cfg, seed=11)
     with torch.no_grad():
         if where == "dit":
-            model.action_expert.action_out.bias[3] = float("nan")
+            model.action_expert.action_output_layer.layers[-1].weight[3, 0] = float("nan")
         else:
             model.choice_head.action_out.bias[5] = float("inf")
     policy = Policy(model, NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim),

@@ -37,10 +37,13 @@ def test_params_command_prints_every_preset(counts):
 
 
 def test_dit_sizes_match_the_paper(counts):
-    assert abs(counts["xr1-2b"]["dit"] / 470e6 - 1) < 0.01
-    assert abs(counts["xr1-5b"]["dit"] / 604e6 - 1) < 0.01
-    # 10B: the paper's ratios give 2.27 B, not the listed 1.5 B (see presets.xr1_10b).
-    assert abs(counts["xr1-10b"]["dit"] / 2.27e9 - 1) < 0.01
+    # The paper's figures are the layer stacks (16 d^2 per layer); the release's projectors,
+    # timestep embedder and sink add about 10 d^2 (1.7 % at 5B).
+    assert abs(counts["xr1-2b"]["dit_layers"] / 470e6 - 1) < 0.01
+    assert abs(counts["xr1-5b"]["dit_layers"] / 604e6 - 1) < 0.01
+    assert 0 < counts["xr1-5b"]["dit"] - counts["xr1-5b"]["dit_layers"] < 11 * 1024**2
+    # 10B: 16 d^2 per layer at d = 2048 gives 2.42 B, not the listed 1.5 B (presets.xr1_10b).
+    assert abs(counts["xr1-10b"]["dit_layers"] / (36 * 16 * 2048**2) - 1) < 0.01
 
 
 def test_vlm_sizes_match_qwen3_vl(counts):
@@ -58,8 +61,8 @@ def test_dit_shares_layers_heads_with_the_vlm(name):
     text = model.model.config.text_config
     dit = model.action_expert
     assert len(dit.layers) == text.num_hidden_layers
-    layer = dit.layers[0]
-    assert layer.head_dim == text.head_dim and layer.kv_heads == text.num_key_value_heads
+    attn = dit.layers[0].attn
+    assert attn.head_dim == text.head_dim and attn.heads % text.num_key_value_heads == 0
     assert dit.hidden_size == cfg.dit.hidden_size
     if name != "tiny":
         assert text.head_dim == 128 and text.num_key_value_heads == 8

@@ -95,3 +95,22 @@ def test_train_steps_learn_an_image_and_instruction_conditioned_task(small_cfg, 
     for k in range(4):
         others = np.delete(errors[k], k)
         assert errors[k, k] < 0.5 * others.min(), np.round(errors, 3)
+
+
+def test_release_loss_recipe(small_cfg, tokenizer):
+    """loss='release': 0.5 MSE + c FFT + 0.5 (WTA + score); with a prefix the MSE is weighted
+    by a prefix-conditioned sample's error, and one prefix length is drawn per batch."""
+    cfg = small_cfg.replace(loss="release", fft_weight=0.7, prefix_prob=1.0)
+    model = make_model(cfg, seed=0)
+    norm = NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
+    trainer = Trainer(model, Preprocessor(cfg, tokenizer), norm, seed=0)
+    plen = trainer._prefix_lengths(8)
+    assert plen.min() == plen.max() >= 1
+    batch = _batch(cfg, np.random.default_rng(0), _targets(cfg), b=2)
+    with torch.no_grad():
+        losses = trainer.losses(batch)
+    want = 0.5 * losses["mse"] + 0.7 * losses["fft"] + 0.5 * (losses["wta"] + losses["score"])
+    assert math.isclose(losses["total"].item(), want.item(), rel_tol=1e-6)
+    assert losses["fft"].item() > 0 and losses["mse"].item() > 0
+    out = trainer.train_step(batch)
+    assert math.isfinite(out["total"])

@@ -167,7 +167,7 @@ def _nan_checkpoint(src: str, dst) -> str:
     with safe_open(path, "np") as f:
         meta = f.metadata()
         tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 - safe_open API
-    tensors["action_expert.action_out.bias"][:] = np.nan
+    tensors["action_expert.action_output_layer.layers.2.weight"][:] = np.nan
     save_file(tensors, path, metadata=meta)
     return str(dst)
 

@@ -110,6 +110,10 @@ class ActionCodec:
                 arm = next((k for k, s in self.desc.arms.items() if s.gripper == e.joint), e.joint)
                 out.gripper[arm] = self._held(a[:, e.start], q_ref[self.desc.index(e.joint)],
                                               e.name, issues)
+            elif e.kind == "gripper_delta":  # the release's grippers: a change from the reference
+                arm = next((k for k, s in self.desc.arms.items() if s.gripper == e.joint), e.joint)
+                ref = q_ref[self.desc.index(e.joint)]
+                out.gripper[arm] = self._held(a[:, e.start] + ref, ref, e.name, issues)
             elif e.kind == "joint_delta":
                 j = e.joint
                 ref = q_ref[self.desc.index(j)]
@@ -177,10 +181,11 @@ class ActionCodec:
                         a[i, e.slice] = log_so3(D[:3, :3])
                     else:
                         a[i, e.slice] = rot6d_from_matrix(D[:3, :3])
-            elif e.kind == "gripper_abs":
+            elif e.kind in ("gripper_abs", "gripper_delta"):
                 arm = next((k for k, s in self.desc.arms.items() if s.gripper == e.joint), e.joint)
                 if arm in targets.gripper:
-                    a[:, e.start] = targets.gripper[arm]
+                    ref = q_ref[self.desc.index(e.joint)] if e.kind == "gripper_delta" else 0.0
+                    a[:, e.start] = targets.gripper[arm] - ref
             elif e.kind == "joint_delta" and e.joint in targets.joints:
                 a[:, e.start] = targets.joints[e.joint] - q_ref[self.desc.index(e.joint)]
             elif e.kind == "base_vel" and targets.base_twist is not None:
@@ -204,6 +209,8 @@ class ActionCodec:
                 s[e.slice] = rot6d_from_matrix(ee[e.arm][:3, :3])
             elif e.kind == "ee_axis_angle":
                 s[e.slice] = log_so3(ee[e.arm][:3, :3])
+            elif e.kind == "zero":
+                continue
             else:
                 s[e.slice] = qv[self.desc.indices(e.joints)]
         return s

@@ -166,6 +166,23 @@ def _check_layout_refs(layout: ActionLayout, arms: dict, joints: tuple[str, ...]
                                    "is not in joint_order")
 
 
+def _with_base(raw: dict, path: Path, where: str) -> dict:
+    """`extends: other.yaml` (relative to this file): its keys, with this file's replacing them
+    whole (one level: the robot stays in one file, a variant only states what differs)."""
+    if "extends" not in raw:
+        return raw
+    base_path = (path.parent / str(raw["extends"])).resolve()
+    if not base_path.is_file():
+        raise DescriptionError(f"{where}: extends: {base_path} not found")
+    try:
+        base = yaml.safe_load(base_path.read_text())
+    except yaml.YAMLError as exc:
+        raise DescriptionError(f"{base_path}: not valid YAML: {exc}") from exc
+    if not isinstance(base, dict) or "extends" in base:
+        raise DescriptionError(f"{where}: extends {base_path}: must be a mapping that extends nothing")
+    return {**base, **{k: v for k, v in raw.items() if k != "extends"}}
+
+
 def _load(path: Path) -> RobotDescription:
     if not path.is_file():
         raise DescriptionError(f"{path}: robot description file not found")
@@ -176,6 +193,7 @@ def _load(path: Path) -> RobotDescription:
     where = str(path)
     if not isinstance(raw, dict):
         raise DescriptionError(f"{where}: expected a mapping at the top level")
+    raw = _with_base(raw, path, where)
 
     mjcf_path = (path.parent / str(_need(raw, "mjcf", where))).resolve()
     if not mjcf_path.is_file():

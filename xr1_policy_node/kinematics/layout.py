@@ -13,15 +13,20 @@ import numpy as np
 
 ROTATIONS = ("axis_angle", "rot6d")
 ROTATION_WIDTH = {"axis_angle": 3, "rot6d": 6}
-# Fixed widths per action kind; ee_delta_rot depends on the rotation parametrisation.
+# Fixed widths per action kind; ee_delta_rot depends on the rotation parametrisation, and
+# `unused` (slots of a shared layout this robot lacks, e.g. the release's 60-dim vector) takes
+# any width and is always masked.
 ACTION_KIND_WIDTH = {
     "ee_delta_pos": 3,
     "ee_delta_rot": None,
     "gripper_abs": 1,
+    "gripper_delta": 1,
     "base_vel": 3,
     "joint_delta": 1,
+    "unused": None,
 }
-STATE_KIND_WIDTH = {"ee_pos": 3, "ee_rot6d": 6, "ee_axis_angle": 3, "joint_pos": None}
+# joint_pos: one per joint; zero: padding of any width, always 0.
+STATE_KIND_WIDTH = {"ee_pos": 3, "ee_rot6d": 6, "ee_axis_angle": 3, "joint_pos": None, "zero": None}
 
 
 class LayoutError(ValueError):
@@ -72,7 +77,10 @@ class ActionLayout:
             if e.kind not in ACTION_KIND_WIDTH:
                 raise LayoutError(f"entry {e.name!r}: unknown kind {e.kind!r}, expected one of "
                                   f"{sorted(ACTION_KIND_WIDTH)}")
-            want = ACTION_KIND_WIDTH[e.kind] or ROTATION_WIDTH[self.rotation]
+            want = (e.width if e.kind == "unused" else
+                    ACTION_KIND_WIDTH[e.kind] or ROTATION_WIDTH[self.rotation])
+            if e.kind == "unused" and not e.masked:
+                raise LayoutError(f"entry {e.name!r}: kind unused must be masked")
             if e.width != want:
                 raise LayoutError(f"entry {e.name!r}: slice [{e.start}, {e.stop}) is {e.width} wide,"
                                   f" kind {e.kind} with rotation {self.rotation} needs {want}")
@@ -81,7 +89,7 @@ class ActionLayout:
                                   "(entries must be contiguous, in order, from 0)")
             if e.kind.startswith("ee_") and e.arm is None:
                 raise LayoutError(f"entry {e.name!r}: kind {e.kind} needs `arm`")
-            if e.kind in ("gripper_abs", "joint_delta") and e.joint is None:
+            if e.kind in ("gripper_abs", "gripper_delta", "joint_delta") and e.joint is None:
                 raise LayoutError(f"entry {e.name!r}: kind {e.kind} needs `joint`")
             pos = e.stop
 
@@ -115,7 +123,7 @@ class ActionLayout:
             raise LayoutError(f"rotation {rotation!r}: expected one of {ROTATIONS}")
         entries, pos = [], 0
         for e in self.entries:
-            w = ACTION_KIND_WIDTH[e.kind] or ROTATION_WIDTH[rotation]
+            w = e.width if e.kind == "unused" else ACTION_KIND_WIDTH[e.kind] or ROTATION_WIDTH[rotation]
             entries.append(dataclasses.replace(e, start=pos, stop=pos + w))
             pos += w
         return ActionLayout(self.version, rotation, tuple(entries))
@@ -158,7 +166,8 @@ class StateLayout:
             if e.kind not in STATE_KIND_WIDTH:
                 raise LayoutError(f"state entry {e.name!r}: unknown kind {e.kind!r}, expected one "
                                   f"of {sorted(STATE_KIND_WIDTH)}")
-            want = STATE_KIND_WIDTH[e.kind] or len(e.joints)
+            want = (e.stop - e.start if e.kind == "zero" and e.stop > e.start
+                    else STATE_KIND_WIDTH[e.kind] or len(e.joints))
             if e.stop - e.start != want or e.start != pos:
                 raise LayoutError(f"state entry {e.name!r}: slice [{e.start}, {e.stop}) must start "
                                   f"at {pos} and be {want} wide for kind {e.kind}")

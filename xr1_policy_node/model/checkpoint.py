@@ -1,6 +1,6 @@
 """Checkpoint directories: JSON + safetensors only, nothing is ever unpickled.
 
-    config.json                      {"format": "xr1-policy", "format_version": 1, "config": {...}}
+    config.json                      {"format": "xr1-policy", "format_version": 2, "config": {...}}
     model.safetensors                or model-0000i-of-0000n.safetensors + model.safetensors.index.json
     norm_stats.safetensors           state_q01, state_q99 (S,); action_mean, action_std (H, D)
     tokenizer.json (+ tokenizer_config.json)
@@ -25,7 +25,8 @@ from .norm import NormStats
 from .prompt import load_tokenizer
 
 FORMAT = "xr1-policy"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the release's DiT
+LEGACY_VERSIONS = (1,)  # xr1's earlier DiT: still served (model/legacy_dit.py), never written
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
 INDEX_FILE = "model.safetensors.index.json"
@@ -52,6 +53,8 @@ def save_checkpoint(out: Path | str, model: XR1Model, norm: NormStats,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     norm.check_shapes(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
+    if cfg.legacy_dit:
+        raise CheckpointError("xr1's earlier DiT is served, never written: train on the release's")
     (out / CONFIG_FILE).write_text(json.dumps(
         {"format": FORMAT, "format_version": FORMAT_VERSION, "config": cfg.to_dict()},
         indent=2, sort_keys=True) + "\n")
@@ -94,12 +97,17 @@ def load_config(ckpt: Path | str) -> XR1Config:
         raise CheckpointError(f"{path}: not valid JSON ({e})") from e
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not an {FORMAT} config (missing format: {FORMAT!r})")
-    if doc.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"{path}: format_version {doc.get('format_version')!r}, expected {FORMAT_VERSION}")
+    version = doc.get("format_version")
+    if version != FORMAT_VERSION and version not in LEGACY_VERSIONS:
+        raise CheckpointError(f"{path}: format_version {version!r}, expected {FORMAT_VERSION}")
     try:
-        return XR1Config.from_dict(doc.get("config"), source=f"{path}: config")
+        cfg = XR1Config.from_dict(doc.get("config"), source=f"{path}: config")
     except ConfigError as e:
         raise CheckpointError(str(e)) from e
+    if (version in LEGACY_VERSIONS) != cfg.legacy_dit:
+        raise CheckpointError(f"{path}: format_version {version} does not match its DiT config "
+                              f"(dit.cond_dim {cfg.dit.cond_dim})")
+    return cfg
 
 
 def _open(path: Path):
@@ -170,6 +178,10 @@ def load_weights(ckpt: Path | str, model: XR1Model) -> None:
 
 def load_norm_stats(ckpt: Path | str, cfg: XR1Config) -> NormStats:
     path = Path(ckpt) / NORM_FILE
+    if not path.is_file() and cfg.state_norm == "release":
+        raise CheckpointError(f"{path}: missing: converted from weights without action statistics "
+                              "(the hub's base model); fine-tune it, or convert a run directory "
+                              "whose config.py carries them")
     want = {"state_q01": (cfg.state_dim,), "state_q99": (cfg.state_dim,),
             "action_mean": (cfg.chunk_size, cfg.action_dim), "action_std": (cfg.chunk_size, cfg.action_dim)}
     with _open(path) as f:
@@ -186,7 +198,7 @@ def load_norm_stats(ckpt: Path | str, cfg: XR1Config) -> NormStats:
         if extra:
             raise CheckpointError(f"{path}: unexpected tensors {extra}")
     try:
-        stats = NormStats(**arrays)
+        stats = NormStats(**arrays, release_state=cfg.state_norm == "release")
         stats.check_shapes(cfg.state_dim, cfg.chunk_size, cfg.action_dim, source=str(path))
     except ValueError as e:
         raise CheckpointError(f"{path}: {e}") from e

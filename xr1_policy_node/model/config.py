@@ -13,7 +13,8 @@ from typing import Any
 
 CAMERAS: tuple[str, ...] = ("ego", "left_wrist", "right_wrist")
 ACTION_KINDS: frozenset[str] = frozenset(
-    {"ee_delta_pos", "ee_delta_rot", "gripper_abs", "base_vel", "joint_delta", "joint_abs"}
+    {"ee_delta_pos", "ee_delta_rot", "gripper_abs", "gripper_delta", "base_vel", "joint_delta",
+     "joint_abs", "unused"}
 )
 INFERENCE_HEADS: frozenset[str] = frozenset({"flow", "choice"})
 DTYPES: frozenset[str] = frozenset({"float32", "bfloat16", "float16"})
@@ -60,19 +61,28 @@ DEFAULT_ACTION_LAYOUT: tuple[LayoutEntry, ...] = (
 
 @dataclass(frozen=True)
 class DiTConfig:
-    """The action expert. Layer count, head_dim and KV heads are the VLM's (not set here)."""
+    """The action expert (the release's DiT). head_dim and the cache's KV heads are the VLM's."""
 
-    hidden_size: int  # DiT width d
-    intermediate_size: int  # SwiGLU width (the paper's 2B/5B: 4 d)
-    num_attention_heads: int  # query heads; d / head_dim in the paper's sizes
+    hidden_size: int  # DiT width d = num_attention_heads x the VLM's head_dim
+    intermediate_size: int  # SwiGLU width (the release: 4 d)
+    num_attention_heads: int  # query heads (the release: d / 128)
+    num_layers: int = 0  # 0: as many as the VLM; fewer pair with the VLM's last layers
     time_freq_dim: int = 256  # sinusoidal features of tau
-    cond_dim: int = 256  # width of the shared (adaLN-single) timestep embedding
+    # > 0 only in format-1 checkpoints: xr1's earlier DiT with this timestep width
+    # (model/legacy_dit.py, served, never trained); 0: the release's DiT
+    cond_dim: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("hidden_size", "intermediate_size", "num_attention_heads", "time_freq_dim",
-                     "cond_dim"):
+        for name in ("hidden_size", "intermediate_size", "num_attention_heads", "time_freq_dim"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"dit.{name} must be > 0, got {getattr(self, name)}")
+        if self.num_layers < 0 or self.cond_dim < 0:
+            raise ConfigError("dit.num_layers and dit.cond_dim must be >= 0")
+        if self.cond_dim and self.num_layers:
+            raise ConfigError("dit.cond_dim (the earlier DiT) takes no num_layers")
+        if self.hidden_size % self.num_attention_heads:
+            raise ConfigError(f"dit.hidden_size {self.hidden_size} is not a multiple of "
+                              f"num_attention_heads {self.num_attention_heads}")
         if self.time_freq_dim % 2:
             raise ConfigError(f"dit.time_freq_dim must be even, got {self.time_freq_dim}")
 
@@ -81,12 +91,13 @@ class DiTConfig:
 class ChoiceConfig:
     """Choice Policy head on the VLM: K candidate chunks and K scores."""
 
-    num_candidates: int = 5  # K
+    num_candidates: int = 5  # K; 0: no Choice head (converted release weights: theirs is
+    # training-only and is dropped by the converter)
     state_mlp_hidden: int = 0  # hidden width of the state MLP; 0 -> the VLM hidden size
 
     def __post_init__(self) -> None:
-        if self.num_candidates < 1:
-            raise ConfigError(f"choice.num_candidates must be >= 1, got {self.num_candidates}")
+        if self.num_candidates < 0:
+            raise ConfigError(f"choice.num_candidates must be >= 0, got {self.num_candidates}")
         if self.state_mlp_hidden < 0:
             raise ConfigError(f"choice.state_mlp_hidden must be >= 0, got {self.state_mlp_hidden}")
 
@@ -108,6 +119,7 @@ class XR1Config:
     max_pixels: int = 160_000  # [min_pixels, max_pixels] (XR-1 default 160,000)
     max_image_side: int = 4096  # larger input images are rejected, not resized
     max_instruction_tokens: int = 128
+    prompt_length: int = 0  # left-pad every prompt to this many tokens (0: as long as it is)
     num_steps: int = 5  # Euler steps at inference
     step_dt: float = 0.2  # Euler step size; num_steps * step_dt must be <= 1
     inference_head: str = "flow"  # "flow" (DiT) or "choice" (lowest-score candidate, one pass)
@@ -115,12 +127,22 @@ class XR1Config:
     # one deterministic chunk per observation (a small model's samples scatter by centimetres)
     noise_scale: float = 1.0
     max_prefix: int = 6  # longest committed-action prefix (trained 1..max_prefix)
+    position_gap: int = 10  # extra M-RoPE positions between the clean prefix and the rest
+    prefix_hide_prob: float = 0.5  # training: each prefix action but the last 2 is hidden
+    # from the later tokens with this probability (the release's prefix dropout)
     prefix_prob: float = 0.5  # probability a training sample gets a clean prefix
     flow_samples_per_vlm_pass: int = 4  # timesteps per sample sharing one VLM pass
     tau_beta_alpha: float = 1.5  # u ~ Beta(alpha, 1), tau = (1 - u) * tau_scale
     tau_scale: float = 0.999
     ntp_weight: float = 0.1  # lambda of L_NTP
+    # "paper": L_flow + L_regression + ntp_weight L_NTP (eq. 1); "release": the released
+    # trainer's 0.5 weighted MSE + fft_weight FFT loss + 0.5 WTA + 0.5 score (model/train.py)
+    loss: str = "paper"
+    fft_weight: float = 1.0  # c of the release's FFT-over-time term (its freq_coefficient)
     dtype: str = "float32"  # weights and compute dtype
+    # "quantile": 1st/99th percentiles to [-1, 1], unclipped (ours); "release": the same,
+    # clipped, and 0 where q99 <= q01 (Xiaomi-Robotics-1; the converter sets it)
+    state_norm: str = "quantile"
 
     def __post_init__(self) -> None:
         for name in ("chunk_size", "action_dim", "state_dim", "num_steps", "max_instruction_tokens",
@@ -135,14 +157,27 @@ class XR1Config:
             )
         if self.inference_head not in INFERENCE_HEADS:
             raise ConfigError(f"inference_head {self.inference_head!r} not in {sorted(INFERENCE_HEADS)}")
+        if self.prompt_length < 0:
+            raise ConfigError(f"prompt_length must be >= 0, got {self.prompt_length}")
+        if self.loss not in ("paper", "release"):
+            raise ConfigError(f"loss {self.loss!r} not in ['paper', 'release']")
+        if not (math.isfinite(self.fft_weight) and self.fft_weight >= 0):
+            raise ConfigError(f"fft_weight must be finite and >= 0, got {self.fft_weight}")
+        if self.state_norm not in ("quantile", "release"):
+            raise ConfigError(f"state_norm {self.state_norm!r} not in ['quantile', 'release']")
         if self.dtype not in DTYPES:
             raise ConfigError(f"dtype {self.dtype!r} not in {sorted(DTYPES)}")
         if not (0 <= self.max_prefix < self.chunk_size):
             raise ConfigError(f"max_prefix must be in [0, chunk_size), got {self.max_prefix}")
         if not (math.isfinite(self.noise_scale) and self.noise_scale >= 0):
             raise ConfigError(f"noise_scale must be finite and >= 0, got {self.noise_scale}")
-        if not (0.0 <= self.prefix_prob <= 1.0):
-            raise ConfigError(f"prefix_prob must be in [0, 1], got {self.prefix_prob}")
+        for name in ("prefix_prob", "prefix_hide_prob"):
+            if not (0.0 <= getattr(self, name) <= 1.0):
+                raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.position_gap < 0:
+            raise ConfigError(f"position_gap must be >= 0, got {self.position_gap}")
+        if self.inference_head == "choice" and self.choice.num_candidates == 0:
+            raise ConfigError("inference_head 'choice' needs choice.num_candidates >= 1")
         if not (0.0 < self.tau_scale <= 1.0) or self.tau_beta_alpha <= 0:
             raise ConfigError("tau_scale must be in (0, 1] and tau_beta_alpha > 0")
         if not self.cameras or len(set(self.cameras)) != len(self.cameras):
@@ -183,6 +218,15 @@ class XR1Config:
         head_dim = text["head_dim"]
         if head_dim % 2:
             raise ConfigError(f"vlm.text_config.head_dim must be even, got {head_dim}")
+        if self.dit.hidden_size != self.dit.num_attention_heads * head_dim:
+            raise ConfigError(
+                f"dit.hidden_size {self.dit.hidden_size} must be num_attention_heads "
+                f"{self.dit.num_attention_heads} x the VLM's head_dim {head_dim}"
+            )
+        if self.dit.num_layers > text["num_hidden_layers"]:
+            raise ConfigError(f"dit.num_layers {self.dit.num_layers} exceeds the VLM's "
+                              f"{text['num_hidden_layers']} layers (DiT layer i reads VLM layer "
+                              "L_vlm - L_dit + i)")
         if self.dit.num_attention_heads % text["num_key_value_heads"]:
             raise ConfigError(
                 f"dit.num_attention_heads {self.dit.num_attention_heads} must be a multiple of the "
@@ -197,6 +241,15 @@ class XR1Config:
     @property
     def num_layers(self) -> int:
         return int(self.text["num_hidden_layers"])
+
+    @property
+    def legacy_dit(self) -> bool:
+        """xr1's earlier DiT (format-1 checkpoints), not the release's."""
+        return self.dit.cond_dim > 0
+
+    @property
+    def dit_layers(self) -> int:
+        return self.dit.num_layers or self.num_layers
 
     @property
     def head_dim(self) -> int:

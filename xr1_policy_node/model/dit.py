@@ -1,18 +1,23 @@
-"""DiT action expert: layer i attends to the VLM's layer-i K/V of the context plus its own K/V.
+"""DiT action expert, in the shape of the Xiaomi-Robotics-1 release (so its weights load as-is).
 
-Each layer is a Qwen3 decoder layer (RMSNorm, QK-norm, RoPE, GQA, SwiGLU) with adaLN-Zero
-modulation. The modulation is "adaLN-single" (PixArt-alpha): one shared projection of the
-timestep embedding plus a learned per-layer table. A full per-layer adaLN (6 d^2 per layer) would
-put the 2B DiT 38% above the paper's 470 M, which is exactly 16 d^2 per layer.
+Tokens [sink, state, a_1..a_H]; each layer attends to one VLM layer's cached prompt K/V (padding
+masked) plus the DiT's own tokens under a causal mask. DiT layer i reads VLM layer
+L_vlm - L_dit + i: the last L_dit layers when the VLM is deeper. Per layer: a fused qkv Linear
+with bias, QK RMSNorm before M-RoPE, a SwiGLU MLP, and adaLN-single modulation (one shared
+projection of the timestep embedding plus a learned (6, d) table per layer; modulate =
+x * (1 + scale) + shift; gated residuals). tau is one scalar per sample. The actions after
+the clean prefix sit `position_gap` further along M-RoPE, and the prefix's velocity is forced
+to 0 so it leaves the integrator exactly as it came in.
 
-With shift = scale = 0 and gate = 1 a layer is numerically the Qwen3 decoder layer, which is what
-the parity test uses to check the attention path against the VLM's own forward.
+Submodule names are the release's (`layers.i.attn.qkv_proj`, `sink`, `state_projector`,
+`t_embedder`, `t_projector`, `action_output_layer`, ...): the converter only adds a prefix.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
@@ -29,8 +34,21 @@ from .config import DiTConfig
 KV = tuple[torch.Tensor, torch.Tensor]  # (keys, values), each (B, kv_heads, L, head_dim)
 
 
+@dataclass(frozen=True)
+class StepInputs:
+    """What every Euler step of one observation shares (see ActionExpert.prepare)."""
+
+    head: torch.Tensor  # (B, 2, d) sink and state tokens
+    rope: tuple[torch.Tensor, torch.Tensor]  # M-RoPE cos, sin of the 2 + H tokens
+    mask: torch.Tensor  # (B, 1, 2 + H, L + 2 + H) bool
+    ctx: tuple[KV, ...]  # the VLM layers this DiT reads
+    keep: torch.Tensor  # (B, H, 1): 0 on the clean prefix (its velocity is forced to 0)
+NORM_EPS = 1e-6  # the release's RMSNorm epsilon, whatever the VLM's
+TOKENS_BEFORE_ACTIONS = 2  # sink, state
+
+
 def timestep_features(tau: torch.Tensor, dim: int, max_period: float = 10_000.0) -> torch.Tensor:
-    """Sinusoidal features of tau in [0, 1] (scaled to [0, 1000] like DiT's integer steps)."""
+    """[cos, sin] features of tau * 1000 with frequencies exp(-ln(max_period) * k / (dim/2))."""
     half = dim // 2
     freqs = torch.exp(
         -math.log(max_period) * torch.arange(half, device=tau.device, dtype=torch.float32) / half
@@ -39,136 +57,190 @@ def timestep_features(tau: torch.Tensor, dim: int, max_period: float = 10_000.0)
     return torch.cat([torch.cos(args), torch.sin(args)], dim=-1)
 
 
+class Projector(nn.Module):
+    """Linear layers with GELU(tanh) between them; `layers.0`, `layers.2`, ... as in the release.
+
+    Initialised by torch's fan-in default, not the release's N(0, 0.02): 0.02 suits width 1024
+    (loaded weights overwrite it anyway) but starves a small DiT trained from scratch (measured:
+    a 300-step conditioned task reached 0.62x its first loss with 0.02, 0.22x with fan-in).
+    """
+
+    def __init__(self, dim_in: int, dim_out: int, hidden: int | None = None, depth: int = 2,
+                 bias: bool = False) -> None:
+        super().__init__()
+        hidden = dim_out if hidden is None else hidden
+        dims = [dim_in] + [hidden] * (depth - 1) + [dim_out]
+        mods: list[nn.Module] = []
+        for i in range(depth):
+            if i:
+                mods.append(nn.GELU(approximate="tanh"))
+            mods.append(nn.Linear(dims[i], dims[i + 1], bias=bias))
+        self.layers = nn.Sequential(*mods)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layers(x)
+
+
 class TimestepEmbedder(nn.Module):
-    def __init__(self, freq_dim: int, cond_dim: int) -> None:
+    """Sinusoidal features of tau -> Linear -> SiLU -> Linear (no biases)."""
+
+    def __init__(self, freq_dim: int, d: int) -> None:
         super().__init__()
         self.freq_dim = freq_dim
-        self.mlp = nn.Sequential(nn.Linear(freq_dim, cond_dim), nn.SiLU(), nn.Linear(cond_dim, cond_dim))
+        self.mlp = nn.Sequential(nn.Linear(freq_dim, d, bias=False), nn.SiLU(),
+                                 nn.Linear(d, d, bias=False))
 
     def forward(self, tau: torch.Tensor) -> torch.Tensor:
-        feats = timestep_features(tau, self.freq_dim).to(self.mlp[0].weight.dtype)
-        return self.mlp(feats)
+        return self.mlp(timestep_features(tau, self.freq_dim).to(self.mlp[0].weight.dtype))
+
+
+class Attention(nn.Module):
+    def __init__(self, d: int, heads: int, head_dim: int) -> None:
+        super().__init__()
+        self.heads, self.head_dim = heads, head_dim
+        self.qkv_proj = nn.Linear(d, 3 * heads * head_dim, bias=True)
+        self.o_proj = nn.Linear(heads * head_dim, d, bias=False)
+        self.q_norm = Qwen3VLTextRMSNorm(head_dim, eps=NORM_EPS)
+        self.k_norm = Qwen3VLTextRMSNorm(head_dim, eps=NORM_EPS)
+
+    def forward(self, x: torch.Tensor, rope: tuple[torch.Tensor, torch.Tensor], ctx: KV,
+                attn_mask: torch.Tensor | None) -> torch.Tensor:
+        b, t, _ = x.shape
+        q, k, v = self.qkv_proj(x).view(b, t, 3, self.heads, self.head_dim).unbind(2)
+        q = self.q_norm(q).transpose(1, 2)
+        k = self.k_norm(k).transpose(1, 2)
+        v = v.transpose(1, 2)
+        q, k = apply_rotary_pos_emb(q, k, *rope)
+        # The cache has the VLM's KV heads: query head h reads cache head h // (heads / kv_heads).
+        # The DiT's own K/V have one head per query head (the fused qkv is d -> 3d).
+        cache_k, cache_v = (c.repeat_interleave(self.heads // c.shape[1], dim=1) for c in ctx)
+        k = torch.cat([cache_k, k], dim=2)
+        v = torch.cat([cache_v, v], dim=2)
+        att = F.scaled_dot_product_attention(q, k, v, attn_mask=attn_mask)
+        return self.o_proj(att.transpose(1, 2).reshape(b, t, -1))
+
+
+class MLP(nn.Module):
+    def __init__(self, d: int, width: int) -> None:
+        super().__init__()
+        self.gate_proj = nn.Linear(d, width, bias=False)
+        self.up_proj = nn.Linear(d, width, bias=False)
+        self.down_proj = nn.Linear(width, d, bias=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.down_proj(F.silu(self.gate_proj(x)) * self.up_proj(x))
 
 
 class DiTLayer(nn.Module):
-    """One action-expert layer. Parameter names follow Qwen3's decoder layer."""
-
-    def __init__(self, d: int, mlp: int, heads: int, kv_heads: int, head_dim: int, eps: float) -> None:
+    def __init__(self, d: int, mlp: int, heads: int, head_dim: int) -> None:
         super().__init__()
-        self.heads, self.kv_heads, self.head_dim = heads, kv_heads, head_dim
-        self.input_layernorm = Qwen3VLTextRMSNorm(d, eps=eps)
-        self.post_attention_layernorm = Qwen3VLTextRMSNorm(d, eps=eps)
-        self.q_proj = nn.Linear(d, heads * head_dim, bias=False)
-        self.k_proj = nn.Linear(d, kv_heads * head_dim, bias=False)
-        self.v_proj = nn.Linear(d, kv_heads * head_dim, bias=False)
-        self.o_proj = nn.Linear(heads * head_dim, d, bias=False)
-        self.q_norm = Qwen3VLTextRMSNorm(head_dim, eps=eps)
-        self.k_norm = Qwen3VLTextRMSNorm(head_dim, eps=eps)
-        self.gate_proj = nn.Linear(d, mlp, bias=False)
-        self.up_proj = nn.Linear(d, mlp, bias=False)
-        self.down_proj = nn.Linear(mlp, d, bias=False)
-        # Per-layer adaLN table (shift, scale, gate) x (attention, MLP); zero -> identity block.
-        self.ada_table = nn.Parameter(torch.zeros(6, d))
+        self.attn = Attention(d, heads, head_dim)
+        self.mlp = MLP(d, mlp)
+        self.input_layernorm = Qwen3VLTextRMSNorm(d, eps=NORM_EPS)
+        self.post_layernorm = Qwen3VLTextRMSNorm(d, eps=NORM_EPS)
+        self.adaln_table = nn.Parameter(torch.randn(6, d) / d**0.5)
 
-    def forward(
-        self,
-        x: torch.Tensor,  # (B, T, d)
-        mod: torch.Tensor,  # (B, T, 6, d) shared modulation of each token's timestep
-        rope: tuple[torch.Tensor, torch.Tensor],
-        ctx: KV,  # this layer's VLM K/V of the context, (B, kv, L, hd)
-        attn_mask: torch.Tensor | None,  # bool (B, 1, T, L + T), True = attend
-    ) -> torch.Tensor:
-        shift_a, scale_a, gate_a, shift_m, scale_m, gate_m = (mod + self.ada_table).unbind(2)
-        b, t, _ = x.shape
-        h = self.input_layernorm(x) * (1 + scale_a) + shift_a
-        q = self.q_norm(self.q_proj(h).view(b, t, self.heads, self.head_dim)).transpose(1, 2)
-        k = self.k_norm(self.k_proj(h).view(b, t, self.kv_heads, self.head_dim)).transpose(1, 2)
-        v = self.v_proj(h).view(b, t, self.kv_heads, self.head_dim).transpose(1, 2)
-        cos, sin = rope
-        q, k = apply_rotary_pos_emb(q, k, cos, sin)
-        keys = torch.cat([ctx[0], k], dim=2)
-        values = torch.cat([ctx[1], v], dim=2)
-        att = F.scaled_dot_product_attention(
-            q, keys, values, attn_mask=attn_mask, enable_gqa=self.heads != self.kv_heads
-        )
-        x = x + gate_a * self.o_proj(att.transpose(1, 2).reshape(b, t, -1))
-        h = self.post_attention_layernorm(x) * (1 + scale_m) + shift_m
-        return x + gate_m * self.down_proj(F.silu(self.gate_proj(h)) * self.up_proj(h))
+    def forward(self, x: torch.Tensor, cond: torch.Tensor, rope, ctx: KV,
+                attn_mask: torch.Tensor | None) -> torch.Tensor:
+        """x (B, T, d); cond (B, 6, d): the shared timestep projection of each sample."""
+        shift_a, scale_a, gate_a, shift_m, scale_m, gate_m = (cond + self.adaln_table).chunk(6, dim=1)
+        x = x + gate_a * self.attn(self.input_layernorm(x) * (1 + scale_a) + shift_a, rope, ctx, attn_mask)
+        return x + gate_m * self.mlp(self.post_layernorm(x) * (1 + scale_m) + shift_m)
 
 
 class ActionExpert(nn.Module):
     """Velocity field v(state, noisy chunk, tau | VLM context K/V)."""
 
-    def __init__(self, cfg: DiTConfig, text: Qwen3VLTextConfig, action_dim: int, state_dim: int) -> None:
+    def __init__(self, cfg: DiTConfig, text: Qwen3VLTextConfig, action_dim: int, state_dim: int,
+                 position_gap: int = 10) -> None:
         super().__init__()
         d = cfg.hidden_size
+        heads = cfg.num_attention_heads
+        if d != heads * text.head_dim:
+            raise ValueError(f"dit.hidden_size {d} must be num_attention_heads {heads} x the VLM's "
+                             f"head_dim {text.head_dim}")
+        n_layers = cfg.num_layers or text.num_hidden_layers
+        if n_layers > text.num_hidden_layers:
+            raise ValueError(f"a {n_layers}-layer DiT needs a VLM at least as deep "
+                             f"(it has {text.num_hidden_layers})")
         self.hidden_size = d
-        self.state_in = nn.Linear(state_dim, d)
-        self.action_in = nn.Linear(action_dim, d)
-        self.time_embed = TimestepEmbedder(cfg.time_freq_dim, cfg.cond_dim)
-        self.modulation = nn.Sequential(nn.SiLU(), nn.Linear(cfg.cond_dim, 6 * d))
-        self.layers = nn.ModuleList(
-            DiTLayer(d, cfg.intermediate_size, cfg.num_attention_heads, text.num_key_value_heads,
-                     text.head_dim, text.rms_norm_eps)
-            for _ in range(text.num_hidden_layers)
-        )
-        self.norm = Qwen3VLTextRMSNorm(d, eps=text.rms_norm_eps)
-        self.final_modulation = nn.Sequential(nn.SiLU(), nn.Linear(cfg.cond_dim, 2 * d))
-        self.action_out = nn.Linear(d, action_dim)
+        self.position_gap = position_gap
+        self.layers = nn.ModuleList(DiTLayer(d, cfg.intermediate_size, heads, text.head_dim)
+                                    for _ in range(n_layers))
+        self.sink = nn.Embedding(1, d)
+        self.state_projector = Projector(state_dim, d)
+        self.action_projector = Projector(action_dim, d)
+        self.action_output_layer = Projector(d, action_dim, hidden=d)
+        self.t_embedder = TimestepEmbedder(cfg.time_freq_dim, d)
+        self.t_projector = Projector(d, 6 * d, depth=1, bias=True)
         # Same M-RoPE as the VLM (text positions: t = h = w), no parameters.
         self.rotary = Qwen3VLTextRotaryEmbedding(config=text)
-        self.reset_adaln()
 
-    def reset_adaln(self) -> None:
-        """adaLN-Zero: every block starts as the identity and the output at zero."""
-        for lin in (self.modulation[1], self.final_modulation[1], self.action_out):
-            nn.init.zeros_(lin.weight)
-            nn.init.zeros_(lin.bias)
-        for layer in self.layers:
-            nn.init.zeros_(layer.ada_table)
+    def condition(self, tau: torch.Tensor) -> torch.Tensor:
+        """(B,) tau -> (B, 6, d) shared modulation, before each layer's table is added."""
+        return self.t_projector(self.t_embedder(tau)).view(-1, 6, self.hidden_size)
 
-    def embed(self, state: torch.Tensor, noisy: torch.Tensor) -> torch.Tensor:
-        """Tokens [state, a_1..a_H]: (B, 1 + H, d)."""
-        return torch.cat([self.state_in(state)[:, None], self.action_in(noisy)], dim=1)
+    def positions(self, start_pos: torch.Tensor, horizon: int, prefix_len: torch.Tensor) -> torch.Tensor:
+        """(B, 2 + H) M-RoPE positions: max(prompt) + 1 + j, plus the gap after the clean prefix."""
+        t = TOKENS_BEFORE_ACTIONS + horizon
+        j = torch.arange(t, device=start_pos.device)
+        after = j[None] >= TOKENS_BEFORE_ACTIONS + prefix_len[:, None]
+        return start_pos[:, None] + j[None] + self.position_gap * after.long()
 
-    def backbone(
+    def prepare(
         self,
-        x: torch.Tensor,  # (B, T, d) input tokens
-        cond: torch.Tensor,  # (B, T, cond_dim) timestep embedding per token
-        ctx: Sequence[KV],  # one (K, V) per layer, context tokens only
-        start_pos: torch.Tensor,  # (B,) first RoPE position = max(context M-RoPE positions) + 1
-        ctx_mask: torch.Tensor | None = None,  # (B, L) bool, False for padding in the context
-        causal: bool = False,  # causal among own tokens (only for checks against the VLM)
-    ) -> torch.Tensor:
-        if len(ctx) != len(self.layers):
-            raise ValueError(f"got K/V of {len(ctx)} layers for a {len(self.layers)}-layer DiT")
-        b, t, _ = x.shape
-        pos = start_pos[:, None] + torch.arange(t, device=x.device)
-        rope = self.rotary(x, pos[None].expand(3, b, t))
-        mod = self.modulation(cond).view(b, t, 6, self.hidden_size)
-        attn_mask = self._mask(ctx[0][0].shape[2], b, t, ctx_mask, causal, x.device)
-        for layer, kv in zip(self.layers, ctx, strict=True):
-            x = layer(x, mod, rope, kv, attn_mask)
-        return x
+        state: torch.Tensor,  # (B, S) normalised
+        horizon: int,
+        ctx: Sequence[KV],  # one (K, V) per VLM layer, prompt tokens only
+        start_pos: torch.Tensor,  # (B,) max(prompt M-RoPE positions) + 1
+        ctx_mask: torch.Tensor | None = None,  # (B, L) bool, False for padding in the prompt
+        prefix_len: torch.Tensor | int = 0,  # (B,) or one int: clean actions at the front
+        hidden: torch.Tensor | None = None,  # (B, H) bool: prefix actions later tokens may not see
+    ) -> StepInputs:
+        """Everything of a DiT pass that does not change between Euler steps, computed once."""
+        b = state.shape[0]
+        if len(ctx) < len(self.layers):
+            raise ValueError(f"got K/V of {len(ctx)} VLM layers for a {len(self.layers)}-layer DiT")
+        ctx = tuple(ctx[len(ctx) - len(self.layers):])
+        plen = torch.as_tensor(prefix_len, device=state.device).expand(b)
+        pos = self.positions(start_pos, horizon, plen)
+        head = torch.cat([self.sink.weight[None].expand(b, -1, -1), self.state_projector(state)[:, None]], 1)
+        rope = self.rotary(head, pos[None].expand(3, b, -1))
+        mask = self.attention_mask(ctx[0][0].shape[2], b, horizon, ctx_mask, hidden, plen, state.device)
+        keep = (torch.arange(horizon, device=state.device)[None] >= plen[:, None])[..., None]
+        return StepInputs(head, rope, mask, ctx, keep.to(head.dtype))
 
-    def forward(self, state, noisy, tau_tokens, ctx, start_pos, ctx_mask=None) -> torch.Tensor:
-        """Velocity for the H action tokens, (B, H, D). tau_tokens: (B, H) per-token timestep."""
-        x = self.embed(state, noisy)
-        # The state token is clean information: it gets tau = 1.
-        tau = torch.cat([torch.ones_like(tau_tokens[:, :1]), tau_tokens], dim=1)
-        cond = self.time_embed(tau)
-        h = self.backbone(x, cond, ctx, start_pos, ctx_mask)
-        shift, scale = self.final_modulation(cond).view(*h.shape[:2], 2, -1).unbind(2)
-        return self.action_out(self.norm(h) * (1 + scale) + shift)[:, 1:]
+    def step(self, inp: StepInputs, noisy: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """One velocity evaluation: noisy (B, H, D) already masked, cond (B, 6, d)."""
+        x = torch.cat([inp.head, self.action_projector(noisy)], dim=1)
+        for layer, kv in zip(self.layers, inp.ctx, strict=True):
+            x = layer(x, cond, inp.rope, kv, inp.mask)
+        return self.action_output_layer(x[:, -noisy.shape[1]:]) * inp.keep
+
+    def forward(self, state, noisy, tau, ctx, start_pos, ctx_mask=None, prefix_len=0,
+                action_mask=None, hidden=None) -> torch.Tensor:
+        """Velocity for the H action tokens, (B, H, D); zero on the clean prefix. tau: (B,)."""
+        inp = self.prepare(state, noisy.shape[1], ctx, start_pos, ctx_mask, prefix_len, hidden)
+        if action_mask is not None:
+            noisy = noisy * action_mask.to(noisy.dtype)
+        return self.step(inp, noisy, self.condition(tau))
 
     @staticmethod
-    def _mask(ctx_len: int, b: int, t: int, ctx_mask: torch.Tensor | None, causal: bool,
-              device: torch.device) -> torch.Tensor | None:
-        if ctx_mask is None and not causal:
-            return None  # the fast path: every token sees the whole context and each other
+    def attention_mask(ctx_len: int, b: int, h: int, ctx_mask: torch.Tensor | None,
+                       hidden: torch.Tensor | None, prefix_len: torch.Tensor,
+                       device: torch.device) -> torch.Tensor:
+        """bool (B, 1, T, L + T), True = attend: the prompt (no padding) + causal own tokens.
+
+        `hidden` (training, the release's prefix dropout): the actions after the prefix do not
+        see the marked prefix actions.
+        """
+        t = TOKENS_BEFORE_ACTIONS + h
         ctx_part = (torch.ones(b, ctx_len, dtype=torch.bool, device=device) if ctx_mask is None
                     else ctx_mask.bool())
-        ctx_part = ctx_part[:, None, None, :].expand(b, 1, t, ctx_len)
-        own = (torch.ones(t, t, dtype=torch.bool, device=device).tril() if causal
-               else torch.ones(t, t, dtype=torch.bool, device=device))
-        return torch.cat([ctx_part, own[None, None].expand(b, 1, t, t)], dim=-1)
+        own = torch.ones(t, t, dtype=torch.bool, device=device).tril()[None].repeat(b, 1, 1)
+        if hidden is not None:
+            rows = torch.arange(t, device=device)[None] >= TOKENS_BEFORE_ACTIONS + prefix_len[:, None]
+            cols = torch.cat([torch.zeros(b, TOKENS_BEFORE_ACTIONS, dtype=torch.bool, device=device),
+                              hidden.bool()], dim=1)
+            own &= ~(rows[:, :, None] & cols[:, None, :])
+        return torch.cat([ctx_part[:, None, :].expand(b, t, ctx_len), own], dim=-1)[:, None]

@@ -9,7 +9,7 @@ from collections.abc import Callable
 
 import torch
 
-VelocityField = Callable[[torch.Tensor, torch.Tensor, int], torch.Tensor]  # (x, tau_tokens, step)
+VelocityField = Callable[[torch.Tensor, torch.Tensor, int], torch.Tensor]  # (x, tau (B,), step)
 
 
 def sample_tau(n: int, generator: torch.Generator, alpha: float = 1.5, scale: float = 0.999,
@@ -37,20 +37,19 @@ def euler_integrate(
     fixed: torch.Tensor | None = None,  # (B, P, D) clean prefix actions, held through integration
     on_step: Callable[[int], None] | None = None,
 ) -> torch.Tensor:
-    """Integrate x from tau = 0 with `num_steps` Euler steps of `dt`.
+    """Integrate x from tau = 0 with `num_steps` Euler steps of `dt` (tau = i * dt at step i).
 
-    The first P tokens are clean (tau = 1 in their conditioning) and are put back after every
-    step, so they leave the integrator exactly as they came in.
+    The first P actions are the clean prefix: they start as `fixed`, the field gives them zero
+    velocity (the release's convention), and they are put back after each step anyway, so they
+    leave the integrator exactly as they came in whatever the field does.
     """
     x = x0.clone()
     p = 0 if fixed is None else fixed.shape[1]
     if p:
         x[:, :p] = fixed
-    b, h = x.shape[:2]
     for i in range(num_steps):
-        tau_tokens = torch.full((b, h), i * dt, dtype=torch.float32, device=x.device)
-        tau_tokens[:, :p] = 1.0
-        x = x + dt * field(x, tau_tokens, i)
+        tau = torch.full((x.shape[0],), i * dt, dtype=torch.float32, device=x.device)
+        x = x + dt * field(x, tau, i)
         if p:
             x[:, :p] = fixed
         if on_step is not None:

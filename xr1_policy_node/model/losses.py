@@ -45,6 +45,41 @@ def choice_loss(cands: torch.Tensor, scores: torch.Tensor, target: torch.Tensor,
     return ChoiceLoss(wta, score, errors.detach(), winner)
 
 
+@dataclass
+class ReleaseFlowLoss:
+    mse: torch.Tensor  # error-weighted velocity MSE
+    fft: torch.Tensor  # weighted |rfft(pred) - rfft(target)| over time
+
+
+def release_flow_loss(v_pred: torch.Tensor, v_target: torch.Tensor, mask: torch.Tensor,
+                      weight: torch.Tensor, fft_excluded: list[int]) -> ReleaseFlowLoss:
+    """The Xiaomi-Robotics-1 release's flow terms on the actions after the prefix.
+
+    weight (B, H', D) >= 0 is normalised to mean 1 over the unmasked elements and clamped to
+    [0.5, 5]; the FFT term runs over the time axis for samples whose last step has a valid dim,
+    leaves out `fft_excluded` dims (the base) and is weighted by each sample's mean weight.
+    """
+    pred, target = v_pred.float(), v_target.float()
+    m = mask.bool().expand_as(pred)
+    if not m.any():
+        zero = (pred.sum() + target.sum()) * 0.0
+        return ReleaseFlowLoss(zero, zero)
+    w = weight.float().clone()
+    w[m] = w[m] / w[m].mean().clamp_min(1e-12)
+    w = w.clamp(0.5, 5.0)
+    mse = ((pred - target).pow(2) * w)[m].mean()
+    freq = (torch.fft.rfft(pred, dim=1) - torch.fft.rfft(target, dim=1)).abs()
+    valid = m[:, -1].any(dim=1)
+    if not valid.any():
+        return ReleaseFlowLoss(mse, freq.sum() * 0.0)
+    fmask = m[valid, : freq.shape[1]].clone()
+    dims = [d for d in fft_excluded if d < fmask.shape[-1]]
+    fmask[:, :, dims] = False
+    fw = w.mean(dim=(1, 2)).view(-1, 1, 1)
+    fft = (freq * fw)[valid][fmask].mean() if fmask.any() else freq.sum() * 0.0
+    return ReleaseFlowLoss(mse, fft)
+
+
 def ntp_loss(logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     """Next-token cross entropy; labels (B, L) aligned with the inputs, -100 ignored."""
     shift_logits = logits[:, :-1].float().reshape(-1, logits.shape[-1])

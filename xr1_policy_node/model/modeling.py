@@ -19,6 +19,7 @@ from .choice import ChoiceHead
 from .config import XR1Config
 from .dit import KV, ActionExpert
 from .flow import euler_integrate
+from .legacy_dit import LegacyActionExpert
 from .prompt import PrefixInputs
 
 TORCH_DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16, "float16": torch.float16}
@@ -39,8 +40,8 @@ class Prefix:
     kv: tuple[KV, ...]  # per layer, context (image + text) tokens only
     ctx_mask: torch.Tensor | None  # (B, L) bool, None when nothing is padded
     start_pos: torch.Tensor  # (B,) max(M-RoPE positions of the context) + 1
-    candidates: torch.Tensor  # (B, K, H, D) Choice Policy chunks (normalised)
-    scores: torch.Tensor  # (B, K) predicted L1 errors
+    candidates: torch.Tensor | None  # (B, K, H, D) Choice Policy chunks (normalised); None
+    scores: torch.Tensor | None  # (B, K) predicted L1 errors         without a Choice head
 
     def repeat(self, n: int) -> Prefix:
         """The same context for n DiT samples per VLM sample (training: 4 taus per pass)."""
@@ -62,9 +63,16 @@ class XR1Model(nn.Module):
         self.lm_head = nn.Linear(text.hidden_size, text.vocab_size, bias=False)
         if vcfg.tie_word_embeddings:
             self.lm_head.weight = self.model.language_model.embed_tokens.weight
-        self.choice_head = ChoiceHead(cfg.choice, text.hidden_size, cfg.state_dim, cfg.chunk_size,
-                                      cfg.action_dim)
-        self.action_expert = ActionExpert(cfg.dit, text, cfg.action_dim, cfg.state_dim)
+        self.choice_head = (ChoiceHead(cfg.choice, text.hidden_size, cfg.state_dim, cfg.chunk_size,
+                                       cfg.action_dim) if cfg.choice.num_candidates else None)
+        if cfg.legacy_dit:  # format-1 checkpoints only (model/legacy_dit.py)
+            self.action_expert = LegacyActionExpert(cfg.dit, text, cfg.action_dim, cfg.state_dim)
+        else:
+            self.action_expert = ActionExpert(cfg.dit, text, cfg.action_dim, cfg.state_dim,
+                                              position_gap=cfg.position_gap)
+        # The release multiplies the DiT's input actions by the action mask (absent dims -> 0).
+        self.register_buffer("action_mask", torch.tensor(cfg.action_loss_mask, dtype=torch.float32),
+                             persistent=False)
 
     @property
     def tied(self) -> bool:
@@ -88,7 +96,9 @@ class XR1Model(nn.Module):
         pos_ctx, _ = self.model.get_rope_index(ids, inputs.mm_token_type_ids, inputs.image_grid_thw,
                                                attention_mask=mask)
         start = pos_ctx.amax(dim=(0, 2)) + 1  # (B,): an image advances positions by its side
-        extra = self.choice_head.tokens(state, self.dtype)
+        extra = (self.choice_head.tokens(state, self.dtype) if self.choice_head is not None
+                 else torch.zeros(b, 0, self.model.config.text_config.hidden_size, dtype=self.dtype,
+                                  device=ids.device))
         n_extra = extra.shape[1]
         pos_extra = (start[:, None] + torch.arange(n_extra, device=ids.device))[None].expand(3, b, -1)
         embeds = torch.cat([self.model.get_input_embeddings()(ids), extra], dim=1)
@@ -103,14 +113,50 @@ class XR1Model(nn.Module):
             cache=DynamicCache(config=self.model.config.text_config), use_cache=True,
         )
         kv = tuple((layer.keys[:, :, :n_ctx], layer.values[:, :, :n_ctx]) for layer in out.cache.layers)
-        cands, scores = self.choice_head.read(out.last_hidden_state[:, n_ctx:])
+        cands, scores = (self.choice_head.read(out.last_hidden_state[:, n_ctx:])
+                         if self.choice_head is not None else (None, None))
         return Prefix(kv, None if mask is None else mask.bool(), start, cands, scores)
 
     # --- the action expert ---------------------------------------------------------------------
-    def velocity(self, prefix: Prefix, state: torch.Tensor, noisy: torch.Tensor,
-                 tau_tokens: torch.Tensor) -> torch.Tensor:
-        return self.action_expert(state.to(self.dtype), noisy.to(self.dtype), tau_tokens, prefix.kv,
-                                  prefix.start_pos, prefix.ctx_mask)
+    def velocity(self, prefix: Prefix, state: torch.Tensor, noisy: torch.Tensor, tau: torch.Tensor,
+                 prefix_len: torch.Tensor | int = 0, action_mask: torch.Tensor | None = None,
+                 hidden: torch.Tensor | None = None) -> torch.Tensor:
+        """DiT velocity (B, H, D); tau (B,); zero on the first prefix_len (clean) actions."""
+        if self.cfg.legacy_dit:
+            return self._legacy_velocity(prefix, state, noisy, tau, prefix_len)
+        mask = self.action_mask if action_mask is None else action_mask
+        return self.action_expert(state.to(self.dtype), noisy.to(self.dtype), tau, prefix.kv,
+                                  prefix.start_pos, prefix.ctx_mask, prefix_len, mask, hidden)
+
+    def _legacy_velocity(self, prefix: Prefix, state, noisy, tau, prefix_len) -> torch.Tensor:
+        """The earlier DiT conditions per token: the clean prefix at tau = 1, the rest at tau."""
+        b, h = noisy.shape[:2]
+        plen = torch.as_tensor(prefix_len, device=noisy.device).expand(b)
+        tau_tokens = tau.float()[:, None].expand(b, h).clone()
+        tau_tokens[torch.arange(h, device=noisy.device)[None] < plen[:, None]] = 1.0
+        v = self.action_expert(state.to(self.dtype), noisy.to(self.dtype), tau_tokens, prefix.kv,
+                               prefix.start_pos, prefix.ctx_mask)
+        return v * (torch.arange(h, device=v.device)[None] >= plen[:, None])[..., None].to(v.dtype)
+
+    def compile_dit(self, **options) -> None:
+        """torch.compile the DiT step of the fast path (static shapes: one compile per prompt
+        length and batch size; pad prompts to a fixed length to keep it at one)."""
+        self._step = torch.compile(self.action_expert.step, **options)
+
+    def _fast_field(self, prefix: Prefix, state: torch.Tensor, horizon: int, plen: int,
+                    num_steps: int, dt: float):
+        ex = self.action_expert
+        inp = ex.prepare(state.to(self.dtype), horizon, prefix.kv, prefix.start_pos, prefix.ctx_mask, plen)
+        taus = torch.arange(num_steps, device=state.device, dtype=torch.float32) * dt
+        conds = ex.condition(taus.repeat_interleave(state.shape[0]))
+        conds = conds.view(num_steps, state.shape[0], 6, -1)  # the adaLN input of each step
+        step = getattr(self, "_step", None) or ex.step
+        mask = self.action_mask.to(self.dtype)
+
+        def field(x: torch.Tensor, tau: torch.Tensor, i: int) -> torch.Tensor:
+            return step(inp, x.to(self.dtype) * mask, conds[i]).float()
+
+        return field
 
     @torch.no_grad()
     def sample(
@@ -124,6 +170,7 @@ class XR1Model(nn.Module):
         recompute_prefix: bool = False,  # benchmark/check mode: a VLM pass at every step
         on_event: Callable[[str], None] | None = None,
         prefix: Prefix | None = None,
+        fast: bool = True,  # positions, mask, sink/state tokens and the 5 modulations once
     ) -> tuple[torch.Tensor, Prefix]:
         """Flow-matching actions (normalised, float32) from N(0, I) noise, and the prefix used."""
         num_steps = self.cfg.num_steps if num_steps is None else num_steps
@@ -133,9 +180,13 @@ class XR1Model(nn.Module):
             prefix = self.encode_prefix(inputs, state)
         note("vlm_prefix")
 
-        def field(x: torch.Tensor, tau_tokens: torch.Tensor, step: int) -> torch.Tensor:
-            p = self.encode_prefix(inputs, state) if recompute_prefix else prefix
-            return self.velocity(p, state, x, tau_tokens).float()
+        plen = 0 if fixed is None else fixed.shape[1]
+        if recompute_prefix or not fast or self.cfg.legacy_dit:  # eager: a full DiT pass a step
+            def field(x: torch.Tensor, tau: torch.Tensor, step: int) -> torch.Tensor:
+                p = self.encode_prefix(inputs, state) if recompute_prefix else prefix
+                return self.velocity(p, state, x, tau, plen).float()
+        else:
+            field = self._fast_field(prefix, state, noise.shape[1], plen, num_steps, dt)
 
         fixed32 = None if fixed is None else fixed.float()
         out = euler_integrate(field, noise.float(), num_steps, dt, fixed32,

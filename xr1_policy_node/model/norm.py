@@ -1,6 +1,8 @@
 """Normalisation statistics that ship with a checkpoint (REFERENCE.md section 2).
 
 State: its 1st / 99th percentiles map to [-1, 1]. Actions: per-step mean / std of shape (H, D).
+With `release_state` (converted Xiaomi-Robotics-1 weights) the state is normalised as the release
+does it: clipped to [-1, 1], and 0 wherever q99 <= q01 (dimensions the robot lacks).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ class NormStats:
     state_q99: np.ndarray  # (S,)
     action_mean: np.ndarray  # (H, D)
     action_std: np.ndarray  # (H, D)
+    release_state: bool = False  # clip to [-1, 1], 0 where q99 <= q01 (the release's rule)
 
     TENSORS = ("state_q01", "state_q99", "action_mean", "action_std")
 
@@ -57,6 +60,10 @@ class NormStats:
                    actions.mean(axis=0), actions.std(axis=0))
 
     def normalise_state(self, s: np.ndarray) -> np.ndarray:
+        if self.release_state:
+            span = self.state_q99 + _EPS - self.state_q01
+            out = np.clip(2.0 * (s - self.state_q01) / span - 1.0, -1.0, 1.0)
+            return np.where(self.state_q99 > self.state_q01, out, 0.0).astype(np.float32)
         span = np.maximum(self.state_q99 - self.state_q01, _EPS)
         return (2.0 * (s - self.state_q01) / span - 1.0).astype(np.float32)
 

@@ -22,6 +22,7 @@ def count_parameters(cfg: XR1Config) -> dict[str, int]:
         "vlm_vision": vision,
         "vlm_text": vlm - vision,
         "dit": _count(model.action_expert),
-        "choice_head": _count(model.choice_head),
+        "dit_layers": _count(model.action_expert.layers),
+        "choice_head": 0 if model.choice_head is None else _count(model.choice_head),
         "total": _count(model),
     }

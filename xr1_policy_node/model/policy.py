@@ -69,6 +69,8 @@ class Policy:
         head = head or cfg.inference_head
         if head not in ("flow", "choice"):
             raise ValueError(f"head must be 'flow' or 'choice', got {head!r}")
+        if head == "choice" and self.model.choice_head is None:
+            raise ValueError("this checkpoint has no Choice head (choice.num_candidates = 0)")
         with self._lock, torch.inference_mode():
             return self._infer(images, state, instruction, fixed, seed, head, t0)
 

@@ -1,7 +1,8 @@
 """Preset registry: `tiny` for CPU tests and the paper's three sizes (Tab. 1 of the paper).
 
-The VLM dimensions are Qwen3-VL 2B / 4B / 8B (REFERENCE.md section 3). The DiT has the VLM's
-layer count, head_dim 128 and the VLM's 8 KV heads; its width is the paper's.
+The VLM dimensions are Qwen3-VL 2B / 4B / 8B (REFERENCE.md section 3). The DiT is the release's:
+the VLM's layer count and head_dim 128, d / 128 heads, SwiGLU 4d; its width is the paper's.
+`xr1-5b` is exactly the shape of the released Xiaomi-Robotics-1-5B weights.
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ def tiny() -> XR1Config:
             **_TOKEN_IDS,
         },
         dit=DiTConfig(hidden_size=32, intermediate_size=128, num_attention_heads=2,
-                      time_freq_dim=32, cond_dim=32),
+                      time_freq_dim=32),
         choice=ChoiceConfig(num_candidates=4),
         # The state vector of config/robots/xr1_bimanual (state_layout v1, S = 38), so the sim
         # bridge and node can run a tiny checkpoint directly. XR1Config's default stays 32.
@@ -104,12 +105,11 @@ def xr1_5b() -> XR1Config:
 
 
 def xr1_10b() -> XR1Config:
-    # The paper lists the 10B DiT (36 layers, width 2048) as 1.5 B. The ratios that give the
-    # 2B and 5B figures exactly (16 d^2 per layer: d/128 query heads, 8 KV heads, SwiGLU 4d) give
-    # 36 x (12.6 M attention + 50.3 M MLP) = 2.27 B here, not 1.5 B; 1.5 B would need a SwiGLU
-    # of about 2.3 d, which the paper does not state. We keep the stated ratios (and report
-    # 2.27 B) rather than invent an MLP width; a real checkpoint's config.json sets the actual
-    # dimensions and the loader reads them from there.
+    # The paper lists the 10B DiT (36 layers, width 2048) as 1.5 B. The release's layer (fused
+    # qkv d -> 3d, SwiGLU 4d: 16 d^2) gives 36 x 16 x 2048^2 = 2.42 B here, not 1.5 B; 1.5 B
+    # would need a narrower MLP, which the paper does not state. We keep the release's ratios
+    # rather than invent a width; a real checkpoint's config.json (or the converter, which reads
+    # every dimension from the tensors) sets the actual ones.
     return XR1Config(
         name="xr1-10b",
         vlm={"text_config": _text(4096, 36, 32, 8, 12288),

@@ -166,7 +166,11 @@ class Preprocessor:
         expected = sum(s.count(self.ids["image_pad"]) for s in seqs)
         if sum(tokens_per_view) != expected:  # our sizing and the processor's must agree
             raise RuntimeError(f"image token count {expected} != processor's {sum(tokens_per_view)}")
-        length = max(len(s) for s in seqs)
+        # A fixed prompt length (cfg.prompt_length) keeps every shape static, so a compiled
+        # DiT step or a CUDA graph is built once; longer prompts are refused, not cut.
+        length = max(max(len(s) for s in seqs), self.cfg.prompt_length)
+        if self.cfg.prompt_length and length > self.cfg.prompt_length:
+            raise ValueError(f"prompt of {length} tokens exceeds prompt_length {self.cfg.prompt_length}")
         pad = self.ids["pad"]
         input_ids = torch.full((len(seqs), length), pad, dtype=torch.long)
         mask = torch.zeros((len(seqs), length), dtype=torch.long)

@@ -1,8 +1,14 @@
-"""One training step: L = L_flow + (WTA L1 + score regression) + lambda * L_NTP.
+"""One training step, with the paper's loss or the release's (`XR1Config.loss`).
+
+paper:   L = L_flow + (WTA L1 + score regression) + lambda * L_NTP          (eq. 1)
+release: L = 0.5 weighted MSE + c FFT-over-time + 0.5 WTA L1 + 0.5 score MSE (+ lambda L_NTP
+         when text batches are given), the weights the error of a prefix-conditioned sample.
 
 Each sample gets one VLM pass and `flow_samples_per_vlm_pass` (4) flow-matching timesteps that
 share its K/V. With probability `prefix_prob` a sample's first P ~ U{1..max_prefix} actions are
-given clean (tau = 1, excluded from the loss), as XR-0 trains asynchronous execution.
+given clean (excluded from the loss; the DiT tells them apart by the position gap after them),
+as the release trains asynchronous execution; when P > 2, each prefix action but the last two
+is hidden from the later tokens with probability `prefix_hide_prob`.
 """
 
 from __future__ import annotations
@@ -13,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .flow import noisy_actions, sample_tau
-from .losses import choice_loss, flow_loss, ntp_loss
+from .flow import euler_integrate, noisy_actions, sample_tau
+from .losses import choice_loss, flow_loss, ntp_loss, release_flow_loss
 from .modeling import XR1Model
 from .norm import NormStats
 from .observation import Observation, check_observation
@@ -82,39 +88,88 @@ class Trainer:
         cfg, dev = self.cfg, self.model.device
         if cfg.max_prefix == 0 or cfg.prefix_prob == 0:
             return torch.zeros(n, dtype=torch.long, device=dev)
+        if cfg.loss == "release":  # the release draws one prefix length per batch
+            use = float(torch.rand(1, generator=self.gen, device=dev)) < cfg.prefix_prob
+            length = int(torch.randint(1, cfg.max_prefix + 1, (1,), generator=self.gen, device=dev))
+            return torch.full((n,), length if use else 0, dtype=torch.long, device=dev)
         use = torch.rand(n, generator=self.gen, device=dev) < cfg.prefix_prob
         length = torch.randint(1, cfg.max_prefix + 1, (n,), generator=self.gen, device=dev)
         return torch.where(use, length, torch.zeros_like(length))
 
+    def _hidden_prefix(self, plen: torch.Tensor, h: int) -> torch.Tensor | None:
+        """(N, H) bool: prefix actions hidden from the later tokens (never the last two)."""
+        p = self.cfg.prefix_hide_prob
+        if p == 0 or not bool((plen > 2).any()):
+            return None
+        j = torch.arange(h, device=plen.device)[None]
+        eligible = j < (plen[:, None] - 2)
+        draw = torch.rand(plen.shape[0], h, generator=self.gen, device=plen.device) < p
+        return eligible & draw
+
     def losses(self, batch: TrainBatch) -> dict[str, torch.Tensor]:
         cfg, model = self.cfg, self.model
+        if cfg.legacy_dit:
+            raise ValueError("xr1's earlier DiT (format-1 checkpoints) is served, not trained: "
+                             "train on the release's DiT (a preset, or init --vlm-from)")
         inputs, state, acts, dim_mask = self._inputs(batch)
         b, h, d = acts.shape
         n = cfg.flow_samples_per_vlm_pass
         prefix = model.encode_prefix(inputs, state)
 
-        # Flow matching: n timesteps per sample, one VLM pass.
+        # Flow matching: n timesteps per sample (one tau each), one VLM pass.
         a = acts.repeat_interleave(n, 0)
         eps = torch.randn(a.shape, generator=self.gen, device=a.device)
         tau = sample_tau(b * n, self.gen, cfg.tau_beta_alpha, cfg.tau_scale, a.device)
-        tau_tok = tau[:, None].expand(b * n, h).clone()
-        clean = torch.arange(h, device=a.device)[None] < self._prefix_lengths(b * n)[:, None]
-        tau_tok[clean] = 1.0
-        x_t = noisy_actions(a, eps, tau_tok)  # clean prefix tokens: exactly a
-        v = model.velocity(prefix.repeat(n), state.repeat_interleave(n, 0), x_t, tau_tok)
-        flow_mask = dim_mask.repeat_interleave(n, 0) * (~clean).float()[:, :, None]
+        plen = self._prefix_lengths(b * n)
+        clean = torch.arange(h, device=a.device)[None] < plen[:, None]
+        x_t = torch.where(clean[..., None], a, noisy_actions(a, eps, tau))
+        mask_n = dim_mask.repeat_interleave(n, 0)
+        v = model.velocity(prefix.repeat(n), state.repeat_interleave(n, 0), x_t, tau, plen,
+                           action_mask=mask_n, hidden=self._hidden_prefix(plen, h))
+        flow_mask = mask_n * (~clean).float()[:, :, None]
         l_flow = flow_loss(v, a - eps, flow_mask)
+        out = {"flow": l_flow}
+        if cfg.loss == "release":
+            p = int(plen[0])  # one length per batch in this recipe
+            weight = self._error_weight(prefix.repeat(n), state.repeat_interleave(n, 0), a, eps, p,
+                                        mask_n)
+            rel = release_flow_loss(v[:, p:], (a - eps)[:, p:], mask_n.expand_as(a)[:, p:],
+                                    weight, self._fft_excluded())
+            out.update(mse=rel.mse, fft=rel.fft)
+            total = 0.5 * rel.mse + cfg.fft_weight * rel.fft
+        else:
+            total = l_flow
 
-        # Choice Policy on the VLM.
-        ch = choice_loss(prefix.candidates, prefix.scores, acts, dim_mask)
-        out = {"flow": l_flow, "wta": ch.wta, "score": ch.score}
-        total = l_flow + ch.wta + ch.score
+        # Choice Policy on the VLM (the release weighs it 0.5, the paper 1).
+        if model.choice_head is not None:
+            ch = choice_loss(prefix.candidates, prefix.scores, acts, dim_mask)
+            out.update(wta=ch.wta, score=ch.score)
+            w = 0.5 if cfg.loss == "release" else 1.0
+            total = total + w * (ch.wta + ch.score)
         if batch.ntp is not None:
             l_ntp = self._ntp(batch.ntp)
             out["ntp"] = l_ntp
             total = total + cfg.ntp_weight * l_ntp
         out["total"] = total
         return out
+
+    def _fft_excluded(self) -> list[int]:
+        """The base velocity dims: left out of the release's frequency loss."""
+        return [i for e in self.cfg.action_layout if e.kind == "base_vel" for i in range(e.start, e.stop)]
+
+    @torch.no_grad()
+    def _error_weight(self, prefix, state, a, eps, p: int, mask) -> torch.Tensor:
+        """The release's per-element weight: |chunk sampled with the prefix - target| on the
+        actions after it (ones without a prefix); normalised and clamped in the loss."""
+        if p == 0:
+            return torch.ones_like(a[:, p:])
+        fixed = a[:, :p]
+
+        def field(x, tau, _step):
+            return self.model.velocity(prefix, state, x, tau, p, action_mask=mask).float()
+
+        sampled = euler_integrate(field, eps, self.cfg.num_steps, self.cfg.step_dt, fixed)
+        return (sampled[:, p:] - a[:, p:]).abs()
 
     def _ntp(self, ntp: NTPBatch) -> torch.Tensor:
         dev = self.model.device

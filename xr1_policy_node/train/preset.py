@@ -73,7 +73,7 @@ def small_config(vocab_size: int) -> XR1Config:
         name=PRESET_NAME,
         vlm={**base.vlm, "text_config": text, "vision_config": vision, **ids},
         dit=DiTConfig(hidden_size=64, intermediate_size=256, num_attention_heads=4,
-                      time_freq_dim=64, cond_dim=64),
+                      time_freq_dim=64),
         choice=ChoiceConfig(num_candidates=4),
         state_dim=38,
         min_pixels=32 * 32,
