@@ -34,19 +34,19 @@ sim_bridge:
     rest_speed: 0.05
     lift_height: 0.05
     reach_distance: 0.04
-    joint_states_topic: "/joint_states"
-    trajectory_topic: "/joint_trajectory_controller/joint_trajectory"
-    cmd_vel_topic: "/cmd_vel"
-    ego_camera_topic: "/camera/ego/image_raw"
-    left_wrist_camera_topic: "/camera/left_wrist/image_raw"
-    right_wrist_camera_topic: "/camera/right_wrist/image_raw"
-    instruction_topic: "/instruction"
-    reset_topic: "/sim/reset"
-    task_topic: "/sim/task"
-    success_topic: "/sim/success"
-    milestones_topic: "/sim/milestones"
-    stats_topic: "/sim/stats"
-    action_chunk_topic: "/xr1/action_chunk"
+    joint_states_topic: "joint_states"
+    trajectory_topic: "joint_trajectory_controller/joint_trajectory"
+    cmd_vel_topic: "cmd_vel"
+    ego_camera_topic: "camera/ego/image_raw"
+    left_wrist_camera_topic: "camera/left_wrist/image_raw"
+    right_wrist_camera_topic: "camera/right_wrist/image_raw"
+    instruction_topic: "instruction"
+    reset_topic: "sim/reset"
+    task_topic: "sim/task"
+    success_topic: "sim/success"
+    milestones_topic: "sim/milestones"
+    stats_topic: "sim/stats"
+    action_chunk_topic: "xr1/action_chunk"
     expert_enabled: false
     expert_replan_steps: 10
     expert_chunk_dt: 0.03333333333333333

@@ -58,19 +58,19 @@ class SimConfig:
     reach_distance: float = 0.04  # m EE to cube centre for the `reached` milestone
 
     # --- topics (every one can be remapped here) ---
-    joint_states_topic: str = "/joint_states"
-    trajectory_topic: str = "/joint_trajectory_controller/joint_trajectory"
-    cmd_vel_topic: str = "/cmd_vel"
-    ego_camera_topic: str = "/camera/ego/image_raw"
-    left_wrist_camera_topic: str = "/camera/left_wrist/image_raw"
-    right_wrist_camera_topic: str = "/camera/right_wrist/image_raw"
-    instruction_topic: str = "/instruction"
-    reset_topic: str = "/sim/reset"
-    task_topic: str = "/sim/task"
-    success_topic: str = "/sim/success"
-    milestones_topic: str = "/sim/milestones"
-    stats_topic: str = "/sim/stats"
-    action_chunk_topic: str = "/xr1/action_chunk"
+    joint_states_topic: str = "joint_states"
+    trajectory_topic: str = "joint_trajectory_controller/joint_trajectory"
+    cmd_vel_topic: str = "cmd_vel"
+    ego_camera_topic: str = "camera/ego/image_raw"
+    left_wrist_camera_topic: str = "camera/left_wrist/image_raw"
+    right_wrist_camera_topic: str = "camera/right_wrist/image_raw"
+    instruction_topic: str = "instruction"
+    reset_topic: str = "sim/reset"
+    task_topic: str = "sim/task"
+    success_topic: str = "sim/success"
+    milestones_topic: str = "sim/milestones"
+    stats_topic: str = "sim/stats"
+    action_chunk_topic: str = "xr1/action_chunk"
 
     # --- scripted expert (publishes ActionChunks from privileged state) ---
     expert_enabled: bool = False

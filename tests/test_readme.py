@@ -20,7 +20,8 @@ def test_generated_tables_match_the_code():
 
 
 def test_every_documented_topic_is_a_default_of_the_stack():
-    documented = set(re.findall(r"^\| `(/[^`]+)` \| `([^`]+)` \|", README.read_text(), re.M))
+    # Per-robot names are relative (a namespace moves them); /clock and /diagnostics global.
+    documented = set(re.findall(r"^\| `(/?[\w/]+)` \| `(\w+/msg/\w+)` \|", README.read_text(), re.M))
     assert documented == set(topics.TYPES.items())
 
 

@@ -1,23 +1,29 @@
-"""Default topic names of the stack (../shared/INTERFACES.md). Every one can be remapped."""
+"""Default topic names of the stack (../shared/INTERFACES.md). Every one can be remapped.
 
-CAMERA_EGO = "/camera/ego/image_raw"
-CAMERA_LEFT_WRIST = "/camera/left_wrist/image_raw"
-CAMERA_RIGHT_WRIST = "/camera/right_wrist/image_raw"
+Everything that belongs to one robot is relative, so `-r __ns:=/robot1` (or launch
+`namespace=`) moves it: in the root namespace `camera/ego/image_raw` is
+`/camera/ego/image_raw`, the name users and other nodes rely on. `/diagnostics` and `/clock`
+stay global, as ROS convention has them (remap `/clock` per simulator when several run).
+"""
+
+CAMERA_EGO = "camera/ego/image_raw"
+CAMERA_LEFT_WRIST = "camera/left_wrist/image_raw"
+CAMERA_RIGHT_WRIST = "camera/right_wrist/image_raw"
 # Observation image keys (xr1_policy_node.model.Observation) -> camera topics.
 CAMERAS: dict[str, str] = {
     "ego": CAMERA_EGO,
     "left_wrist": CAMERA_LEFT_WRIST,
     "right_wrist": CAMERA_RIGHT_WRIST,
 }
-JOINT_STATES = "/joint_states"
-INSTRUCTION = "/instruction"
-ESTOP = "/xr1/estop"
-JOINT_TRAJECTORY = "/joint_trajectory_controller/joint_trajectory"
-CMD_VEL = "/cmd_vel"
-ACTION_CHUNK = "/xr1/action_chunk"
-STATUS = "/xr1/status"
-DIAGNOSTICS = "/diagnostics"
-CLOCK = "/clock"
+JOINT_STATES = "joint_states"
+INSTRUCTION = "instruction"
+ESTOP = "xr1/estop"
+JOINT_TRAJECTORY = "joint_trajectory_controller/joint_trajectory"
+CMD_VEL = "cmd_vel"
+ACTION_CHUNK = "xr1/action_chunk"
+STATUS = "xr1/status"
+DIAGNOSTICS = "/diagnostics"  # global
+CLOCK = "/clock"  # global
 
 # topic -> message type, as `pkg/msg/Type` (what `topic pub/echo` accept).
 TYPES: dict[str, str] = {

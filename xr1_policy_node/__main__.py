@@ -26,10 +26,11 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 def load_config(args: argparse.Namespace):
     import yaml
 
+    from xr1_policy_node.paths import resolve_path
     from xr1_policy_node.runtime.config import NodeConfig
     from xr1_policy_node.runtime.params import load_params
 
-    cfg = load_params(args.config, NODE_NAME, NodeConfig)
+    cfg = load_params(resolve_path(args.config), NODE_NAME, NodeConfig)
     changes = {}
     names = {f.name: f for f in dataclasses.fields(NodeConfig)}
     for item in args.set:
@@ -86,16 +87,19 @@ def main(args: list[str] | None = None) -> int:
         # it could save here.
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        node.start()
+        if node.cfg.autostart:  # configure + activate now; else wait for a lifecycle manager
+            node.trigger_configure()
+            node.trigger_activate()
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
+            published = node.ctl.commands_published if node.ctl is not None else 0
             node.hold_and_close()
             node.get_logger().info(f"shut down: robot left holding; commands_published="
-                                   f"{node.ctl.commands_published}")
+                                   f"{published}")
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()

@@ -11,18 +11,21 @@ import dataclasses
 import math
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Bool, String
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from xr1_msgs.msg import ActionChunk, PolicyStatus
 
@@ -32,6 +35,7 @@ from xr1_msgs_py.errors import MessageError
 from xr1_msgs_py.image import image_to_numpy
 from xr1_msgs_py.joint_state import JointArrays, joint_state_to_numpy
 from xr1_msgs_py.stamps import sec_to_stamp, stamp_to_sec
+from xr1_policy_node.paths import resolve_path
 from xr1_policy_node.runtime.config import NodeConfig
 from xr1_policy_node.runtime.control_thread import ControlThread
 from xr1_policy_node.runtime.controller import Command, Controller, ExternalChunk
@@ -43,16 +47,11 @@ from xr1_policy_node.runtime.supervisor import WorkerSupervisor
 from xr1_policy_node.runtime.worker import ProcessWorker, ThreadWorker
 
 NODE_NAME = "xr1_policy_node"
+# What `ros2 param set` may change while the node runs (applied between ticks); every other
+# parameter is declared read-only and fixed at start-up.
+LIVE_PARAMETERS = ("dry_run", "degrade_policy", "trigger_remaining", "max_prefix_steps",
+                   "min_chunk_clock_scale")
 CLOCK_STALL_S = 1.0  # wall seconds without the node clock moving = a stalled /clock
-REPO_ROOT = Path(__file__).resolve().parent.parent
-
-
-def resolve_path(path: str) -> str:
-    """Relative paths in the config resolve against the repository root, then the cwd."""
-    p = Path(path)
-    if p.is_absolute() or not path or p.exists():
-        return path
-    return str(REPO_ROOT / p)
 
 
 def make_supervisor(cfg: NodeConfig, desc_path: str) -> WorkerSupervisor:
@@ -70,13 +69,20 @@ def make_supervisor(cfg: NodeConfig, desc_path: str) -> WorkerSupervisor:
     return WorkerSupervisor(factory, cfg.inference_timeout_s, cfg.worker_start_timeout_s)
 
 
-class PolicyNode(Node):
+class PolicyNode(LifecycleNode):
+    """A managed node: configure loads the checkpoint and starts the worker; activate starts
+    the control tick, so commands flow; deactivate publishes one hold command and stops the
+    tick; cleanup stops the worker. `autostart` (the default) runs configure + activate at
+    start-up, so `python -m xr1_policy_node` still serves in one step."""
+
     def __init__(self, cfg: NodeConfig, node_name: str = NODE_NAME) -> None:
-        super().__init__(node_name, parameter_overrides=[
-            Parameter("use_sim_time", Parameter.Type.BOOL, cfg.use_sim_time)])
+        # No constructor override for use_sim_time: rclpy would apply it over the command line.
+        super().__init__(node_name)
         from xr1_policy_node.kinematics import RobotDescription
 
         self.cfg = cfg = _declare(self, cfg)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._refuse_invalid_transitions()
         desc_path = resolve_path(cfg.robot_description)
         desc = RobotDescription.load(desc_path)
         self._names = tuple(desc.joint_order)
@@ -84,11 +90,12 @@ class PolicyNode(Node):
         self._pidx = desc.indices(desc.position_joints)
         self._layout = str(desc.action_layout.version)
         self._lock = threading.Lock()  # callbacks of different groups share the controller
-        self.ctl = Controller(cfg, MotionStage(desc, cfg.control_dt),
-                              make_supervisor(cfg, desc_path), layout_version=self._layout)
+        self._desc, self._desc_path = desc, desc_path
+        self.ctl: Controller | None = None  # from configure to cleanup
         drives = cfg.role != "inference"
         inputs = MutuallyExclusiveCallbackGroup()
-        control = MutuallyExclusiveCallbackGroup()  # the 100 Hz timer alone
+        self._control_group = MutuallyExclusiveCallbackGroup()  # the 100 Hz timer alone
+        control = self._control_group
         status = MutuallyExclusiveCallbackGroup()
 
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state,
@@ -114,14 +121,13 @@ class PolicyNode(Node):
             self._chunk_pub = self.create_publisher(ActionChunk, topics.ACTION_CHUNK,
                                                     qos.CHUNK_QOS)
         self._status_pub = self.create_publisher(PolicyStatus, topics.STATUS, qos.STATUS_QOS)
+        # An operator's "I have looked": clears latched model faults, inference is retried.
+        self.create_service(Trigger, "~/reset_faults", self._on_reset_faults)
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                                qos.DIAGNOSTICS_QOS)
         self._control_thread: ControlThread | None = None
-        if cfg.use_sim_time:
-            self.create_timer(cfg.control_dt, self._on_control, callback_group=control)
-        else:  # wall clock: a thread of its own, so executor load does not delay the tick
-            self._control_thread = ControlThread(cfg.control_dt, self._on_control,
-                                                 self._on_control_error, cfg.control_priority)
+        self._control_timer = None
+        self._active = False  # commands are published only while active
         # Status on the steady clock: it keeps reporting when /clock stops (sim gone).
         self.create_timer(1.0 / cfg.status_rate_hz, self._on_status, callback_group=status,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -133,6 +139,89 @@ class PolicyNode(Node):
             f"control={cfg.control_rate_hz:g} Hz chunk={cfg.chunk_rate_hz:g} Hz "
             f"k={cfg.trigger_remaining} prefix<={cfg.max_prefix_steps} "
             f"policy={cfg.scripted_policy or cfg.checkpoint or '-'}")
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        cfg, desc = self.cfg, self._desc
+        with self._lock:
+            self.ctl = Controller(cfg, MotionStage(desc, cfg.control_dt),
+                                  make_supervisor(cfg, self._desc_path), layout_version=self._layout)
+        self.get_logger().info("configured: worker starting "
+                               f"({cfg.scripted_policy or cfg.checkpoint or 'executor'})")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        cfg = self.cfg
+        if cfg.use_sim_time:
+            self._control_timer = self.create_timer(cfg.control_dt, self._on_control,
+                                                    callback_group=self._control_group)
+        else:  # wall clock: a thread of its own, so executor load does not delay the tick
+            self._control_thread = ControlThread(cfg.control_dt, self._on_control,
+                                                 self._on_control_error, cfg.control_priority)
+            self._start_control_thread()
+        self._active = True
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_ticking()
+        self._hold(latch=False)
+        self._active = False
+        self.get_logger().info("deactivated: robot left holding, no more commands")
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._close_worker()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.hold_and_close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _refuse_invalid_transitions(self) -> None:
+        """rclpy (Jazzy) raises out of its change_state service on a transition the current
+        state does not have (e.g. activate while unconfigured), which ends the executor's spin:
+        answer such a request with success = false instead, as rclcpp does."""
+        service = self._service_change_state
+        inner = service.callback
+
+        def guarded(request, response):
+            try:
+                return inner(request, response)
+            except Exception as e:  # rclpy's RCLError "Transition is not registered"
+                self.get_logger().warning(f"lifecycle transition {request.transition.id} refused "
+                                          f"in state {self._state_machine.current_state[1]}: {e}")
+                response.success = False
+                return response
+
+        service.callback = guarded
+
+    def _stop_ticking(self) -> None:
+        if self._control_thread is not None:
+            self._control_thread.stop()  # no tick may follow the hold command
+            self._control_thread = None
+        if self._control_timer is not None:
+            self.destroy_timer(self._control_timer)
+            self._control_timer = None
+
+    def _hold(self, latch: bool = True) -> None:
+        """Publish one hold command where the robot is (the e-stop path); `latch=False` undoes
+        the latch afterwards unless an e-stop was already engaged, so activate resumes."""
+        with self._lock:
+            ctl = self.ctl
+            if ctl is None:
+                return
+            engaged = ctl.estop
+            cmd = ctl.on_estop(True, self._now()) if ctl.motion.seeded else None
+            if not latch and not engaged:
+                ctl.on_estop(False, self._now())
+        if cmd is not None:
+            self._publish_command(cmd)
+
+    def _close_worker(self) -> None:
+        with self._lock:
+            ctl, self.ctl = self.ctl, None
+        if ctl is not None:
+            ctl.worker.close()
 
     # ------------------------------------------------------------------ helpers
     def _now(self) -> float:
@@ -148,9 +237,13 @@ class PolicyNode(Node):
             arr = np.array(image_to_numpy(msg, "rgb8"))  # copy: the message is reused
         except MessageError as e:
             with self._lock:
+                if self.ctl is None:  # not configured
+                    return
                 self.ctl.on_bad_input(key, f"bad_image:{key}", str(e), now)
             return
         with self._lock:
+            if self.ctl is None:  # not configured
+                return
             self.ctl.on_image(key, arr, self._stamp(msg.header, now), now)
 
     def _on_joint_state(self, msg: JointState) -> None:
@@ -159,9 +252,13 @@ class PolicyNode(Node):
             q = joint_state_to_numpy(msg, self._names).position
         except MessageError as e:
             with self._lock:
+                if self.ctl is None:  # not configured
+                    return
                 self.ctl.on_bad_input("joint_states", "bad_joint_state", str(e), now)
             return
         with self._lock:
+            if self.ctl is None:  # not configured
+                return
             self.ctl.on_joint_state(q, self._stamp(msg.header, now), now)
 
     def _on_instruction(self, raw: bytes) -> None:
@@ -172,16 +269,55 @@ class PolicyNode(Node):
             payload = cdr_string_payload(raw)
         except InstructionError as e:
             with self._lock:
+                if self.ctl is None:  # not configured
+                    return
                 self.ctl.on_bad_input("instruction", e.code, str(e), now)
             self.get_logger().warning(f"instruction rejected: {e}")
             return
         with self._lock:
+            if self.ctl is None:  # not configured
+                return
             what = self.ctl.on_instruction(payload, now)
         self.get_logger().info(f"instruction {what}")
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Apply live parameters atomically (all or none, between two ticks); refuse the rest
+        with a reason. rclpy itself refuses read-only ones and type changes before this."""
+        changes = {}
+        for p in params:
+            if p.name not in LIVE_PARAMETERS:
+                return SetParametersResult(successful=False, reason=(
+                    f"{p.name} cannot change while the node runs; live: {', '.join(LIVE_PARAMETERS)}"))
+            want = type(getattr(self.cfg, p.name))
+            value = float(p.value) if want is float and isinstance(p.value, int) else p.value
+            if not isinstance(value, want) or (want is int and isinstance(value, bool)):
+                return SetParametersResult(successful=False, reason=(
+                    f"{p.name} must be {want.__name__}, got {type(p.value).__name__}"))
+            changes[p.name] = value
+        try:
+            new = dataclasses.replace(self.cfg, **changes)  # NodeConfig checks ranges
+        except (TypeError, ValueError) as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        with self._lock:
+            self.cfg = new
+            if self.ctl is not None:
+                self.ctl.cfg = new
+        self.get_logger().info("parameters set: " + ", ".join(f"{k}={v!r}" for k, v in changes.items()))
+        return SetParametersResult(successful=True)
+
+    def _on_reset_faults(self, _request, response):
+        with self._lock:
+            cleared = [] if self.ctl is None else self.ctl.reset_faults(self._now())
+        response.success = True
+        response.message = f"cleared: {', '.join(cleared)}" if cleared else "no latched model fault"
+        self.get_logger().info(f"reset_faults: {response.message}")
+        return response
 
     def _on_estop(self, msg: Bool) -> None:
         now = self._now()
         with self._lock:
+            if self.ctl is None:  # not configured
+                return
             was = self.ctl.estop
             cmd = self.ctl.on_estop(bool(msg.data), now)
         if cmd is not None:
@@ -196,9 +332,13 @@ class PolicyNode(Node):
             ref = _reorder(data.reference, self._names)
         except MessageError as e:
             with self._lock:
+                if self.ctl is None:  # not configured
+                    return
                 self.ctl.on_bad_input("action_chunk", "bad_chunk", str(e), now)
             return
         with self._lock:
+            if self.ctl is None:  # not configured
+                return
             self.ctl.on_chunk(ExternalChunk(
                 actions=np.asarray(data.actions), stamp=data.stamp, chunk_id=data.chunk_id,
                 episode_id=data.episode_id, step_dt=data.step_dt, reference_q=ref,
@@ -210,6 +350,8 @@ class PolicyNode(Node):
     def _on_control(self) -> None:
         now = self._now()
         with self._lock:
+            if self.ctl is None:  # not configured
+                return
             cmd = self.ctl.tick(now)
             chunks, self.ctl.published_chunks = self.ctl.published_chunks, []
         if cmd is not None:
@@ -223,8 +365,7 @@ class PolicyNode(Node):
                 prefix_length=ch.prefix_length, source=ch.source,
                 inference_latency=ch.inference_latency)))
 
-    def start(self) -> None:
-        """Start ticking (wall clock); call once the node is added to its executor."""
+    def _start_control_thread(self) -> None:
         if self._control_thread is not None:
             self._control_thread.start()
             if self._control_thread.priority_error:
@@ -238,7 +379,7 @@ class PolicyNode(Node):
         self.get_logger().error(f"control tick failed: {type(e).__name__}: {e}")
 
     def _publish_command(self, cmd: Command) -> None:
-        if self.cfg.dry_run or self._traj_pub is None:
+        if self.cfg.dry_run or self._traj_pub is None or not self._active:
             return
         traj = JointTrajectory()
         if self.cfg.time_base == "stamp":
@@ -260,6 +401,8 @@ class PolicyNode(Node):
     def _on_status(self) -> None:
         now = self._now()
         with self._lock:
+            if self.ctl is None:  # not configured
+                return
             snap = self.ctl.status(now)
         if now != self._clock_seen[0]:
             self._clock_seen = (now, time.monotonic())
@@ -286,15 +429,12 @@ class PolicyNode(Node):
             self._last_mode, self._last_faults = snap.mode, snap.faults
 
     def hold_and_close(self) -> None:
-        """Shutdown: leave the robot holding where it is, then stop the worker."""
-        if self._control_thread is not None:
-            self._control_thread.stop()  # no tick may follow the hold command
-        with self._lock:
-            now = self._now()
-            cmd = self.ctl.on_estop(True, now) if self.ctl.motion.seeded else None
-        if cmd is not None:
-            self._publish_command(cmd)
-        self.ctl.worker.close()
+        """Shutdown: leave the robot holding where it is (if it was being commanded), then
+        stop the worker."""
+        self._stop_ticking()
+        self._hold()
+        self._active = False
+        self._close_worker()
 
 
 def _reorder(ref: JointArrays, names: tuple[str, ...]) -> np.ndarray:
@@ -365,14 +505,27 @@ def _fmt(v) -> str:
 
 
 def _declare(node: Node, cfg: NodeConfig) -> NodeConfig:
-    """Declare every config field as a typed ROS parameter; overrides given with --ros-args
-    (-p key:=value) win. use_sim_time is rclpy's own (declared by Node itself), so the fields
-    are declared here rather than through xr1_msgs_py.params.declare_params."""
-    values = {}
+    """Declare every config field as a typed ROS parameter, described by its dataclass comment
+    and read-only unless it can change live. The config (--config file, --set) gives the
+    defaults; the command line (-p key:=value, --params-file) wins, as in every ROS node.
+    use_sim_time is rclpy's own (declared by Node itself): the config's value applies only
+    where the command line did not set it."""
+    from xr1_msgs_py.docs_tables import field_comments
+
+    comments = field_comments(NodeConfig)
+    given = getattr(node, "_parameter_overrides", {})  # from --ros-args (-p, --params-file)
+    if "use_sim_time" not in given:
+        node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, cfg.use_sim_time)])
+    values = {"use_sim_time": bool(node.get_parameter("use_sim_time").value)}
     for f in dataclasses.fields(cfg):
         if f.name == "use_sim_time":
             continue
         default = getattr(cfg, f.name)
-        value = node.declare_parameter(f.name, default).value
+        desc = ParameterDescriptor(description=comments.get(f.name, ""),
+                                   read_only=f.name not in LIVE_PARAMETERS)
+        value = node.declare_parameter(f.name, default, desc).value
         values[f.name] = float(value) if isinstance(default, float) else value
-    return dataclasses.replace(cfg, **values)
+    try:
+        return dataclasses.replace(cfg, **values)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"parameters from the command line: {e}") from e

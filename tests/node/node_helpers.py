@@ -154,6 +154,19 @@ class Probe:
             return s if s is not None and pred(s) else None
         return wait_until(check, timeout, what)
 
+    def call_trigger(self, service: str, timeout: float = 20.0):
+        """Call a std_srvs/Trigger service; its response (success, message)."""
+        from std_srvs.srv import Trigger
+
+        client = self.node.create_client(Trigger, service)
+        try:
+            assert client.wait_for_service(timeout_sec=timeout), f"{service} not offered"
+            future = client.call_async(Trigger.Request())
+            wait_until(future.done, timeout, f"{service} answered")
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
     def publish_estop(self, on: bool) -> None:
         from std_msgs.msg import Bool
 

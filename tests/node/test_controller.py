@@ -214,6 +214,33 @@ def test_nan_from_policy_holds_with_fault(rig_factory):
     _check_continuous(rig.log)
 
 
+def test_a_model_fault_clears_on_a_new_instruction_or_a_reset(rig_factory):
+    """One NaN chunk holds the robot (latched: no retry while holding); a new instruction, or
+    an operator's reset, clears it and inference is retried."""
+    rig = rig_factory(scripted="nan_once:3")
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(5.0, until=lambda r: r.mode() == Mode.HOLDING)
+    assert "model_nan" in rig.ctl.faults(rig.now())
+    rig.run(1.0)
+    assert rig.mode() == Mode.HOLDING  # latched until someone acts
+    rig.ctl.on_instruction(b"wave again", rig.now())
+    assert "model_nan" not in rig.ctl.faults(rig.now())
+    rig.run(5.0, until=lambda r: r.mode() == Mode.RUNNING)
+    assert rig.mode() == Mode.RUNNING
+    _check_continuous(rig.log)
+
+
+def test_reset_faults_retries_inference(rig_factory):
+    rig = rig_factory(scripted="nan_once:2")
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(5.0, until=lambda r: r.mode() == Mode.HOLDING)
+    assert rig.ctl.reset_faults(rig.now()) == ["model_nan"]
+    assert rig.ctl.reset_faults(rig.now()) == []
+    rig.run(5.0, until=lambda r: r.mode() == Mode.RUNNING)
+    assert rig.mode() == Mode.RUNNING and rig.ctl.instruction == "wave"
+    assert all(np.all(np.isfinite(c.positions)) for _, c in rig.log)
+
+
 def test_policy_exception_holds_with_fault(rig_factory):
     rig = rig_factory(scripted="raise_after:1")
     rig.ctl.on_instruction(b"wave", rig.now())

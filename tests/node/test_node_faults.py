@@ -208,3 +208,22 @@ def test_checkpoint_load_failure_and_nan_model_hold_with_fault(procs, probe, tin
     cmds = probe.commands_since(time.monotonic() - 1.0)
     assert cmds and all(np.all(np.isfinite(c[1])) for c in cmds)
     assert node.alive()
+
+
+def test_reset_faults_service_clears_a_model_fault(procs, probe):
+    """One NaN chunk latches model_nan and holds; ~/reset_faults (std_srvs/Trigger) clears it
+    and inference is retried; a second call finds nothing to clear."""
+    procs("bridge", bridge_args())
+    node = procs("node", node_args("--set", "scripted_policy=nan_once:3"))
+    probe.wait_status(lambda s: s.commands_published > 0, 120, "node publishing")
+    publish_cli("/instruction", "std_msgs/msg/String", "{data: 'wave'}")
+    s = _fault(probe, "model_nan", 60)
+    assert s.mode_name == "HOLDING", status_summary(s)
+    time.sleep(1.0)
+    assert probe.last_status().mode_name == "HOLDING"  # latched: nobody has looked yet
+    res = probe.call_trigger("/xr1_policy_node/reset_faults")
+    assert res.success and "model_nan" in res.message, res.message
+    s = probe.wait_status(lambda s: s.mode_name in RUN and "model_nan" not in s.faults, 60,
+                          "running again")
+    assert probe.call_trigger("/xr1_policy_node/reset_faults").message == "no latched model fault"
+    assert node.alive()

@@ -203,3 +203,69 @@ def test_split_deployment_inference_node_and_executor_node(procs, probe, tiny_ch
     assert np.ptp(pos, axis=0).max() > 1e-3, status_summary(s)
     assert inference.alive() and executor.alive()
     _check_splices_on_node_clock(cmds)
+
+
+RELEASE_ROBOT = "config/robots/xr1_bimanual/release_layout.yaml"
+
+
+def test_converted_release_weights_drive_the_sim_within_limits(procs, probe, tmp_path):
+    """Random weights in the release's exact container, converted, served by the unchanged
+    node (decode with the 60-slot robot table, IK, ruckig, safety): commands stay in limits."""
+    from tests.model.release_fixture import make_release_run
+    from xr1_policy_node.model.convert import convert
+
+    run, _, _ = make_release_run(tmp_path)
+    ckpt = convert(run, tmp_path / "converted", vlm_config=tmp_path / "vlm_config.json").out
+    _start(procs, probe, "--checkpoint", str(ckpt), "--set", f"robot_description={RELEASE_ROBOT}")
+    _instruct(probe, "put the red cube in the bin")
+    t0 = time.monotonic()
+    time.sleep(4.0)
+    cmds = probe.commands_since(t0)
+    assert len(cmds) > 50
+    names = cmds[-1][3]
+    lim = _limits(names)
+    pos = np.array([c[1] for c in cmds])
+    assert np.all(np.isfinite(pos))
+    assert np.all(pos >= lim.lower - 1e-6) and np.all(pos <= lim.upper + 1e-6)
+    assert np.ptp(pos, axis=0).max() > 1e-4, "the converted policy moved nothing"
+    assert "model" not in " ".join(probe.last_status().faults)
+
+
+def test_two_robots_in_two_namespaces_on_one_domain(procs, probe):
+    """Two bridge + executor pairs in /robot1 and /robot2 (each sim's /clock remapped into its
+    namespace), the bridges' scripted experts publishing chunks: each robot completes its own
+    episode, and nothing reaches the root namespace or the other robot."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Bool
+    from trajectory_msgs.msg import JointTrajectory
+
+    from xr1_msgs_py import qos
+
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    success: dict[str, bool] = {}
+    cmds: dict[str, list] = {"/robot1": [], "/robot2": [], "/": []}
+    n = probe.node
+    for ns in ("/robot1", "/robot2"):
+        n.create_subscription(Bool, f"{ns}/sim/success",
+                              lambda m, ns=ns: success.__setitem__(ns, bool(m.data)), latched)
+        n.create_subscription(JointTrajectory, f"{ns}/joint_trajectory_controller/joint_trajectory",
+                              lambda m, ns=ns: cmds[ns].append(m), qos.COMMAND_QOS)
+    for ns, seed in (("/robot1", 3), ("/robot2", 11)):
+        remap = ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"]
+        procs(f"bridge{ns[-1]}", bridge_args("--seed", str(seed), "--ros-args", "-p",
+                                             "expert_enabled:=true", "-p", "cameras_enabled:=false",
+                                             *remap))
+        procs(f"executor{ns[-1]}", node_args("--role", "executor", "--ros-args", *remap))
+    for ns, seed in (("/robot1", 3), ("/robot2", 11)):
+        wait_until(lambda ns=ns: len(cmds[ns]) > 0, 120, f"{ns} executor publishing")
+        publish_cli(f"{ns}/sim/reset", "std_msgs/msg/String", f"{{data: '{{\"seed\": {seed}}}'}}")
+    wait_until(lambda: success.get("/robot1") and success.get("/robot2"), 120,
+               "both robots succeed")
+    assert probe.last_status() is None  # nothing on the root /xr1/status
+    with probe.lock:
+        assert not probe.commands and not probe.states  # nor on the root command / state topics
+    # The two episodes differ (other seed, other cube): their commands are not the same.
+    a = np.array(cmds["/robot1"][-1].points[0].positions)
+    b = np.array(cmds["/robot2"][-1].points[0].positions)
+    assert np.abs(a - b).max() > 1e-3

@@ -18,11 +18,14 @@ class NodeConfig:
     # "combined": inference and execution in one node; "inference": publish /xr1/action_chunk
     # only (GPU box); "executor": consume /xr1/action_chunk and drive the robot.
     role: str = "combined"
+    # Run the lifecycle transitions configure + activate at start-up (false: stay
+    # unconfigured until a lifecycle manager asks, e.g. `ros2 lifecycle set`).
+    autostart: bool = True
     # Checkpoint directory of the policy (empty: must be given by --checkpoint; unused by the
     # executor role).
     checkpoint: str = ""
     # Scripted stand-in policy instead of a checkpoint (tests, benchmarks): wave | still |
-    # nan_after:N | raise_after:N | sleep:S (see runtime/scripted_policy.py). Empty: none.
+    # nan_after:N | nan_once:N | raise_after:N | sleep:S (see runtime/scripted_policy.py). Empty: none.
     scripted_policy: str = ""
     # Robot description YAML (joint order, limits, action layout), relative to the repo root
     # or absolute.

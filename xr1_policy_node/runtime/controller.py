@@ -143,6 +143,7 @@ class Controller:
             self._stopping = True
             return "paused (empty instruction)"
         self.instruction = text
+        self.reset_faults(now)  # a new instruction is a new try: model faults clear
         self.episode_id += 1
         self.active = True
         self._stopping = True
@@ -291,6 +292,15 @@ class Controller:
         if self.estop:
             out.append("estop")
         return sorted(set(out))
+
+    def reset_faults(self, now: float) -> list[str]:
+        """Clear the latched model faults (NaN or error from the policy, IK failures), so the
+        next tick retries inference. Worker faults follow the worker; stale inputs clear when
+        data returns; the e-stop only by its release. Returns what was cleared."""
+        cleared = [code for code in _MODEL_FAULTS if code in self._latched]
+        for code in cleared:
+            self._latched.pop(code)
+        return cleared
 
     def _event(self, code: str, detail: str, now: float) -> None:
         self._events[code] = now + EVENT_SHOW_S

@@ -4,6 +4,7 @@ Like LeRobot's MockPolicy: the runtime and node plumbing is exercised without a 
 real model has its own tests and is used by the node tests. Names: ``wave`` (the waist and
 torso follow a slow sine of wall time, so consecutive chunks agree), ``still`` (all zeros),
 ``nan_after:N`` / ``raise_after:N`` (wave, then NaN actions / an exception from call N on),
+``nan_once:N`` (wave, NaN actions on call N only: a fault that a retry clears),
 ``sleep:S`` (wave, sleeping S seconds inside every call).
 """
 
@@ -52,7 +53,8 @@ class ScriptedPolicy:
         if prefix is not None and len(prefix):
             # A well-trained model reproduces its clean prefix.
             a[: len(prefix)] = prefix[:HORIZON]
-        if self._mode == "nan" and self.calls >= self._after:
+        if (self._mode == "nan" and self.calls >= self._after) or \
+                (self._mode == "nanonce" and self.calls == self._after):
             a[:] = np.nan
         return ScriptedOutput(a, {"total": time.perf_counter() - t0})
 
@@ -62,9 +64,9 @@ def make_scripted_policy(name: str, desc) -> ScriptedPolicy:
     d = int(desc.action_layout.dim)
     if kind in ("wave", "still"):
         return ScriptedPolicy(d, mode=kind)
-    if kind in ("nan_after", "raise_after"):
-        return ScriptedPolicy(d, mode=kind.split("_")[0], after=int(arg or 1))
+    if kind in ("nan_after", "raise_after", "nan_once"):
+        return ScriptedPolicy(d, mode=kind.replace("_after", "").replace("_", ""), after=int(arg or 1))
     if kind == "sleep":
         return ScriptedPolicy(d, sleep_s=float(arg))
     raise ValueError(f"unknown scripted policy {name!r}: expected wave, still, nan_after:N, "
-                     f"raise_after:N or sleep:S")
+                     f"nan_once:N, raise_after:N or sleep:S")

@@ -28,9 +28,10 @@ def generate_launch_description() -> LaunchDescription:
                               description="record the episode into this new bag directory"),
         Node(package="xr1_policy_node", executable="xr1_policy_node", name="xr1_policy_node",
              output="screen",
-             arguments=["--config", arg("node_params"), "--checkpoint", arg("checkpoint"),
-                        "--set", ["dry_run=", arg("dry_run")],
-                        "--set", ["use_sim_time=", arg("use_sim_time")]]),
+             # --config gives the defaults; ROS parameters (file, then these) win, as usual.
+             arguments=["--config", arg("node_params"), "--checkpoint", arg("checkpoint")],
+             parameters=[arg("node_params"), {"dry_run": arg("dry_run"),
+                                              "use_sim_time": arg("use_sim_time")}]),
         Node(package="xr1_policy_node", executable="recording", name="xr1_recorder",
              output="screen", condition=LaunchConfigurationNotEquals("record", ""),
              arguments=["record", "--out", arg("record")]),

@@ -30,9 +30,9 @@ def generate_launch_description() -> LaunchDescription:
              arguments=["--config", arg("sim_params"), "--seed", arg("seed")]),
         Node(package="xr1_policy_node", executable="xr1_policy_node", name="xr1_policy_node",
              output="screen",
-             arguments=["--config", arg("node_params"), "--checkpoint", arg("checkpoint"),
-                        "--set", "use_sim_time=true"],
-             parameters=[{"use_sim_time": True}]),
+             # --config gives the defaults; ROS parameters (file, then these) win, as usual.
+             arguments=["--config", arg("node_params"), "--checkpoint", arg("checkpoint")],
+             parameters=[arg("node_params"), {"use_sim_time": True}]),
         Node(package="xr1_policy_node", executable="recording", name="xr1_recorder",
              output="screen", condition=LaunchConfigurationNotEquals("record", ""),
              arguments=["record", "--out", arg("record"), "--use-sim-time"]),

@@ -36,6 +36,6 @@ def generate_launch_description() -> LaunchDescription:
         Node(package="xr1_policy_node", executable="xr1_policy_node",
              name=["xr1_policy_", arg("role")], output="screen",
              arguments=["--config", arg("node_params"), "--role", arg("role"),
-                        "--checkpoint", arg("checkpoint"),
-                        "--set", ["use_sim_time=", arg("use_sim_time")]]),
+                        "--checkpoint", arg("checkpoint")],
+             parameters=[{"use_sim_time": arg("use_sim_time")}]),
     ])
