@@ -61,6 +61,7 @@ class SimConfig:
     joint_states_topic: str = "joint_states"
     trajectory_topic: str = "joint_trajectory_controller/joint_trajectory"
     cmd_vel_topic: str = "cmd_vel"
+    cmd_vel_stamped: bool = False  # take geometry_msgs/TwistStamped (Jazzy's mobile base controllers)
     ego_camera_topic: str = "camera/ego/image_raw"
     left_wrist_camera_topic: str = "camera/left_wrist/image_raw"
     right_wrist_camera_topic: str = "camera/right_wrist/image_raw"

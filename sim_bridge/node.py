@@ -23,7 +23,7 @@ import typing
 
 import numpy as np
 import rclpy
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -106,7 +106,11 @@ class SimBridgeNode(Node):
 
         self.create_subscription(JointTrajectory, cfg.trajectory_topic, self._on_trajectory,
                                  COMMAND_QOS)
-        self.create_subscription(Twist, cfg.cmd_vel_topic, self._on_twist, COMMAND_QOS)
+        if cfg.cmd_vel_stamped:  # as Jazzy's diff_drive / mecanum controllers take it
+            self.create_subscription(TwistStamped, cfg.cmd_vel_topic,
+                                     lambda m: self._on_twist(m.twist), COMMAND_QOS)
+        else:
+            self.create_subscription(Twist, cfg.cmd_vel_topic, self._on_twist, COMMAND_QOS)
         self.create_subscription(String, cfg.reset_topic, self._on_reset, 10)
         self.create_timer(1.0, self._publish_stats)
 

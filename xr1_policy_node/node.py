@@ -15,7 +15,7 @@ import time
 import numpy as np
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
@@ -47,6 +47,7 @@ from xr1_policy_node.runtime.supervisor import WorkerSupervisor
 from xr1_policy_node.runtime.worker import ProcessWorker, ThreadWorker
 
 NODE_NAME = "xr1_policy_node"
+BASE_FRAME = "base_link"  # REP-105: the twist is in the robot's base frame
 # What `ros2 param set` may change while the node runs (applied between ticks); every other
 # parameter is declared read-only and fixed at start-up.
 LIVE_PARAMETERS = ("dry_run", "degrade_policy", "trigger_remaining", "max_prefix_steps",
@@ -113,7 +114,8 @@ class PolicyNode(LifecycleNode):
         if drives:
             self._traj_pub = self.create_publisher(JointTrajectory, topics.JOINT_TRAJECTORY,
                                                    qos.COMMAND_QOS)
-            self._twist_pub = self.create_publisher(Twist, topics.CMD_VEL, qos.COMMAND_QOS)
+            self._twist_pub = self.create_publisher(TwistStamped if cfg.cmd_vel_stamped else Twist,
+                                                    topics.CMD_VEL, qos.COMMAND_QOS)
         if cfg.role == "executor":
             self.create_subscription(ActionChunk, topics.ACTION_CHUNK, self._on_chunk,
                                      qos.CHUNK_QOS, callback_group=inputs)
@@ -396,7 +398,13 @@ class PolicyNode(LifecycleNode):
         self._traj_pub.publish(traj)
         tw = Twist()
         tw.linear.x, tw.linear.y, tw.angular.z = (float(v) for v in cmd.base_twist)
-        self._twist_pub.publish(tw)
+        if self.cfg.cmd_vel_stamped:
+            stamped = TwistStamped(twist=tw)
+            stamped.header.stamp = traj.header.stamp
+            stamped.header.frame_id = BASE_FRAME
+            self._twist_pub.publish(stamped)
+        else:
+            self._twist_pub.publish(tw)
 
     def _on_status(self) -> None:
         now = self._now()

@@ -178,6 +178,36 @@ class Probe:
         self._thread.join(timeout=5)
 
 
+class Listener:
+    """A node in a context of its own (a DDS participant can carry one type per topic)."""
+
+    def __init__(self, msg_type, topic: str, qos_profile) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._ctx = rclpy.Context()
+        rclpy.init(context=self._ctx)
+        self.node = rclpy.create_node(f"xr1_test_listener_{os.getpid()}", context=self._ctx)
+        self.msgs: list = []
+        self.node.create_subscription(msg_type, topic, self.msgs.append, qos_profile)
+        self._exec = SingleThreadedExecutor(context=self._ctx)
+        self._exec.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self._ctx.ok():
+            try:
+                self._exec.spin_once(timeout_sec=0.05)
+            except Exception:  # context shut down under us at teardown
+                return
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self._ctx.try_shutdown()
+        self._thread.join(timeout=5)
+
+
 def status_summary(s) -> str:
     return json.dumps({"mode": s.mode_name, "faults": list(s.faults),
                        "chunks": s.chunks_received, "cmds": s.commands_published})

@@ -269,3 +269,26 @@ def test_two_robots_in_two_namespaces_on_one_domain(procs, probe):
     a = np.array(cmds["/robot1"][-1].points[0].positions)
     b = np.array(cmds["/robot2"][-1].points[0].positions)
     assert np.abs(a - b).max() > 1e-3
+
+
+def test_base_command_as_twist_stamped(procs, probe):
+    """cmd_vel_stamped on both sides: the node publishes TwistStamped in base_link, stamped on
+    its clock like the trajectory, and the bridge takes it."""
+    from geometry_msgs.msg import TwistStamped
+    from node_helpers import Listener
+
+    from xr1_msgs_py import qos
+
+    listener = Listener(TwistStamped, "/cmd_vel", qos.COMMAND_QOS)
+    try:
+        procs("bridge", bridge_args("--ros-args", "-p", "cmd_vel_stamped:=true"))
+        node = procs("node", node_args("--set", "scripted_policy=wave", "--set",
+                                       "cmd_vel_stamped=true"))
+        wait_until(lambda: len(listener.msgs) > 50, 120, "stamped base commands")
+        got = list(listener.msgs)
+    finally:
+        listener.close()
+    assert all(m.header.frame_id == "base_link" for m in got)
+    stamps = [_sec(m.header.stamp) for m in got]
+    assert stamps[-1] > stamps[0] > 0 and stamps == sorted(stamps)  # sim time, in order
+    assert node.alive()

@@ -130,3 +130,42 @@ def test_reset_starts_a_new_episode_with_its_instruction(fast_bridge):
     assert task["instruction"] == "put the green cube in the bin"
     assert task["timeout_s"] == 60.0 and task["target_object"] == "green_cube"
     assert success is False
+
+
+def test_cmd_vel_as_twist_stamped_when_configured():
+    """cmd_vel_stamped: the bridge takes geometry_msgs/TwistStamped, as Jazzy's mobile base
+    controllers do, and drives the base by it."""
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+
+    from xr1_msgs_py.qos import COMMAND_QOS
+
+    proc = start_bridge("--speed", "3", "--no-cameras", "--ros-args", "-p", "cmd_vel_stamped:=true")
+    probe = Probe()
+    ctx = rclpy.Context()  # a participant of its own: the probe has a Twist on /cmd_vel
+    rclpy.init(context=ctx)
+    sender = rclpy.create_node("stamped_sender", context=ctx)
+    try:
+        probe.wait_for(lambda: probe.joint_states and probe.task, 60, "bridge start")
+        pub = sender.create_publisher(TwistStamped, "/cmd_vel", COMMAND_QOS)
+        with probe.lock:
+            probe.joint_states.clear()
+        t0 = probe.sim_time()
+        while probe.sim_time() - t0 < 2.0:
+            msg = TwistStamped()
+            msg.header.frame_id = "base_link"
+            msg.twist.linear.x = -0.2
+            pub.publish(msg)
+            time.sleep(0.02)
+        pub.publish(TwistStamped())
+        probe.wait_sim(1.0)
+        with probe.lock:
+            js = list(probe.joint_states)
+        ix = ORDER.index("base_x")
+        assert js[-1].position[ix] < js[0].position[ix] - 0.1, "the base did not drive backwards"
+    finally:
+        sender.destroy_node()
+        ctx.try_shutdown()
+        probe.close()
+        out = stop_bridge(proc)
+        assert "Traceback" not in out, out

@@ -92,6 +92,9 @@ class NodeConfig:
     # Inference taking longer than this is a fault: the request is abandoned, the robot holds.
     inference_timeout_s: float = 10.0
     # Lead time of each single-point JointTrajectory command [s] (time_from_start).
+    # Publish the base command as geometry_msgs/TwistStamped (stamped like the trajectory,
+    # frame base_link), as Jazzy's ros2_controllers mobile bases take it, instead of Twist.
+    cmd_vel_stamped: bool = False
     command_lead_s: float = 0.02
     # Samples kept for latency percentiles.
     latency_window: int = 200
