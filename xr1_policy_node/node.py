@@ -226,6 +226,11 @@ class PolicyNode(LifecycleNode):
             ctl.worker.close()
 
     # ------------------------------------------------------------------ helpers
+    def _bad_input(self, source: str, code: str, detail: str, now: float) -> None:
+        with self._lock:
+            if self.ctl is not None:  # before configure, inputs are not read at all
+                self.ctl.on_bad_input(source, code, detail, now)
+
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
@@ -238,10 +243,7 @@ class PolicyNode(LifecycleNode):
         try:
             arr = np.array(image_to_numpy(msg, "rgb8"))  # copy: the message is reused
         except MessageError as e:
-            with self._lock:
-                if self.ctl is None:  # not configured
-                    return
-                self.ctl.on_bad_input(key, f"bad_image:{key}", str(e), now)
+            self._bad_input(key, f"bad_image:{key}", str(e), now)
             return
         with self._lock:
             if self.ctl is None:  # not configured
@@ -253,10 +255,7 @@ class PolicyNode(LifecycleNode):
         try:
             q = joint_state_to_numpy(msg, self._names).position
         except MessageError as e:
-            with self._lock:
-                if self.ctl is None:  # not configured
-                    return
-                self.ctl.on_bad_input("joint_states", "bad_joint_state", str(e), now)
+            self._bad_input("joint_states", "bad_joint_state", str(e), now)
             return
         with self._lock:
             if self.ctl is None:  # not configured
@@ -270,10 +269,7 @@ class PolicyNode(LifecycleNode):
         try:
             payload = cdr_string_payload(raw)
         except InstructionError as e:
-            with self._lock:
-                if self.ctl is None:  # not configured
-                    return
-                self.ctl.on_bad_input("instruction", e.code, str(e), now)
+            self._bad_input("instruction", e.code, str(e), now)
             self.get_logger().warning(f"instruction rejected: {e}")
             return
         with self._lock:
@@ -333,10 +329,7 @@ class PolicyNode(LifecycleNode):
             data = msg_to_chunk(msg)
             ref = _reorder(data.reference, self._names)
         except MessageError as e:
-            with self._lock:
-                if self.ctl is None:  # not configured
-                    return
-                self.ctl.on_bad_input("action_chunk", "bad_chunk", str(e), now)
+            self._bad_input("action_chunk", "bad_chunk", str(e), now)
             return
         with self._lock:
             if self.ctl is None:  # not configured

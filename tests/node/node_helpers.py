@@ -70,13 +70,51 @@ def wait_until(pred, timeout: float, what: str, period: float = 0.05):
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
-class Probe:
+class OwnContextNode:
+    """An rclpy node in a context of its own, spun by a daemon thread. A DDS participant can
+    carry one type per topic, so a listener of another type needs its own."""
+
+    def __init__(self, name: str) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._ctx = rclpy.Context()
+        rclpy.init(context=self._ctx)
+        self.node = rclpy.create_node(name, context=self._ctx)
+        self._exec = SingleThreadedExecutor(context=self._ctx)
+        self._exec.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+
+    def _spin(self) -> None:
+        while self._ctx.ok():
+            try:
+                self._exec.spin_once(timeout_sec=0.05)
+            except Exception:  # context shut down under us at teardown
+                return
+
+    def call(self, srv_type, service: str, request, timeout: float = 20.0,
+             answer_timeout: float | None = None):
+        """Call a service (waiting up to `timeout` for it) and wait for its response."""
+        client = self.node.create_client(srv_type, service)
+        try:
+            assert client.wait_for_service(timeout_sec=timeout), f"{service} not offered"
+            future = client.call_async(request)
+            wait_until(future.done, answer_timeout or timeout, f"{service} answered")
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self._ctx.try_shutdown()
+        self._thread.join(timeout=5)
+
+
+class Probe(OwnContextNode):
     """An rclpy node in the test process recording what the policy node publishes."""
 
     def __init__(self) -> None:
-        import rclpy
         from geometry_msgs.msg import Twist
-        from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Bool, String
         from trajectory_msgs.msg import JointTrajectory
@@ -84,9 +122,7 @@ class Probe:
 
         from xr1_msgs_py import qos, topics
 
-        self._ctx = rclpy.Context()
-        rclpy.init(context=self._ctx)
-        self.node = rclpy.create_node("xr1_node_test_probe", context=self._ctx)
+        super().__init__("xr1_node_test_probe")
         self.lock = threading.Lock()
         self.commands: deque = deque(maxlen=20000)  # (wall time, positions, velocities, names)
         self.twists: deque = deque(maxlen=20000)
@@ -106,17 +142,7 @@ class Probe:
         n.create_subscription(Bool, "/sim/success", self._on_success, latched)
         self.estop_pub = n.create_publisher(Bool, topics.ESTOP, qos.ESTOP_QOS)
         self.instruction_pub = n.create_publisher(String, topics.INSTRUCTION, qos.INSTRUCTION_QOS)
-        self._exec = SingleThreadedExecutor(context=self._ctx)
-        self._exec.add_node(n)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
-
-    def _spin(self) -> None:
-        while self._ctx.ok():
-            try:
-                self._exec.spin_once(timeout_sec=0.05)
-            except Exception:  # context shut down under us at teardown
-                return
 
     def _on_traj(self, m) -> None:
         p = m.points[0]
@@ -158,54 +184,22 @@ class Probe:
         """Call a std_srvs/Trigger service; its response (success, message)."""
         from std_srvs.srv import Trigger
 
-        client = self.node.create_client(Trigger, service)
-        try:
-            assert client.wait_for_service(timeout_sec=timeout), f"{service} not offered"
-            future = client.call_async(Trigger.Request())
-            wait_until(future.done, timeout, f"{service} answered")
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
+        return self.call(Trigger, service, Trigger.Request(), timeout)
 
     def publish_estop(self, on: bool) -> None:
         from std_msgs.msg import Bool
 
         self.estop_pub.publish(Bool(data=on))
 
-    def close(self) -> None:
-        self.node.destroy_node()
-        self._ctx.try_shutdown()
-        self._thread.join(timeout=5)
 
-
-class Listener:
-    """A node in a context of its own (a DDS participant can carry one type per topic)."""
+class Listener(OwnContextNode):
+    """Records every message of one topic, in a participant of its own."""
 
     def __init__(self, msg_type, topic: str, qos_profile) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
-        self._ctx = rclpy.Context()
-        rclpy.init(context=self._ctx)
-        self.node = rclpy.create_node(f"xr1_test_listener_{os.getpid()}", context=self._ctx)
+        super().__init__(f"xr1_test_listener_{os.getpid()}")
         self.msgs: list = []
         self.node.create_subscription(msg_type, topic, self.msgs.append, qos_profile)
-        self._exec = SingleThreadedExecutor(context=self._ctx)
-        self._exec.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
-
-    def _spin(self) -> None:
-        while self._ctx.ok():
-            try:
-                self._exec.spin_once(timeout_sec=0.05)
-            except Exception:  # context shut down under us at teardown
-                return
-
-    def close(self) -> None:
-        self.node.destroy_node()
-        self._ctx.try_shutdown()
-        self._thread.join(timeout=5)
 
 
 def status_summary(s) -> str:

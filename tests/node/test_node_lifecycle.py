@@ -17,27 +17,15 @@ def _transition(probe, label: str) -> bool:
 
     ids = {"configure": Transition.TRANSITION_CONFIGURE, "activate": Transition.TRANSITION_ACTIVATE,
            "deactivate": Transition.TRANSITION_DEACTIVATE, "cleanup": Transition.TRANSITION_CLEANUP}
-    client = probe.node.create_client(ChangeState, f"{NODE}/change_state")
-    try:
-        assert client.wait_for_service(timeout_sec=60)
-        fut = client.call_async(ChangeState.Request(transition=Transition(id=ids[label])))
-        wait_until(fut.done, 60, f"{label} answered")
-        return fut.result().success
-    finally:
-        probe.node.destroy_client(client)
+    request = ChangeState.Request(transition=Transition(id=ids[label]))
+    return probe.call(ChangeState, f"{NODE}/change_state", request, timeout=60).success
 
 
 def _state(probe) -> str:
     from lifecycle_msgs.srv import GetState
 
-    client = probe.node.create_client(GetState, f"{NODE}/get_state")
-    try:
-        assert client.wait_for_service(timeout_sec=60)
-        fut = client.call_async(GetState.Request())
-        wait_until(fut.done, 30, "get_state answered")
-        return fut.result().current_state.label
-    finally:
-        probe.node.destroy_client(client)
+    return probe.call(GetState, f"{NODE}/get_state", GetState.Request(), timeout=60,
+                      answer_timeout=30).current_state.label
 
 
 def _quiet(probe, seconds: float) -> list:

@@ -12,15 +12,8 @@ pytestmark = pytest.mark.slow
 NODE = "/xr1_policy_node"
 
 
-def _call(probe, srv_type, name, request, timeout=20.0):
-    client = probe.node.create_client(srv_type, f"{NODE}/{name}")
-    try:
-        assert client.wait_for_service(timeout_sec=timeout), name
-        fut = client.call_async(request)
-        wait_until(fut.done, timeout, f"{name} answered")
-        return fut.result()
-    finally:
-        probe.node.destroy_client(client)
+def _call(probe, srv_type, name, request):
+    return probe.call(srv_type, f"{NODE}/{name}", request)
 
 
 def _set(probe, name, value):

@@ -174,22 +174,23 @@ def _with_base(raw: dict, path: Path, where: str) -> dict:
     base_path = (path.parent / str(raw["extends"])).resolve()
     if not base_path.is_file():
         raise DescriptionError(f"{where}: extends: {base_path} not found")
-    try:
-        base = yaml.safe_load(base_path.read_text())
-    except yaml.YAMLError as exc:
-        raise DescriptionError(f"{base_path}: not valid YAML: {exc}") from exc
+    base = _read_yaml(base_path)
     if not isinstance(base, dict) or "extends" in base:
         raise DescriptionError(f"{where}: extends {base_path}: must be a mapping that extends nothing")
     return {**base, **{k: v for k, v in raw.items() if k != "extends"}}
 
 
+def _read_yaml(path: Path) -> Any:
+    try:
+        return yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise DescriptionError(f"{path}: not valid YAML: {exc}") from exc
+
+
 def _load(path: Path) -> RobotDescription:
     if not path.is_file():
         raise DescriptionError(f"{path}: robot description file not found")
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise DescriptionError(f"{path}: not valid YAML: {exc}") from exc
+    raw = _read_yaml(path)
     where = str(path)
     if not isinstance(raw, dict):
         raise DescriptionError(f"{where}: expected a mapping at the top level")

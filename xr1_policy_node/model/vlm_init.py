@@ -10,6 +10,7 @@ its layer count the VLM's. The VLM tensors are copied bit for bit.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -48,48 +49,39 @@ def _vlm_config(folder: Path, base: XR1Config) -> XR1Config:
     heads = base.dit.hidden_size // vlm["text_config"]["head_dim"]
     try:
         return base.replace(name=f"{base.name}+{folder.name}", vlm=vlm,
-                            dit=base.dit.__class__(**{**base.dit.__dict__, "num_attention_heads": heads,
-                                                      "num_layers": 0}))
+                            dit=dataclasses.replace(base.dit, num_attention_heads=heads, num_layers=0))
     except ConfigError as e:
         raise CheckpointError(f"{path}: {e}") from e
-
-
-def _hf_tensors(folder: Path) -> dict[str, torch.Tensor]:
-    files = sorted(folder.glob("*.safetensors"))
-    if not files:
-        raise CheckpointError(f"{folder}: no .safetensors weights")
-    out: dict[str, torch.Tensor] = {}
-    for f in files:
-        try:
-            with safe_open(str(f), framework="pt") as h:
-                for k in h.keys():  # noqa: SIM118 - safe_open API
-                    out[k] = h.get_tensor(k)
-        except (SafetensorError, OSError) as e:
-            raise CheckpointError(f"{f}: unreadable safetensors ({e})") from e
-    return out
 
 
 def init_from_vlm(folder: Path | str, out: Path | str, base: XR1Config, seed: int = 0) -> Path:
     folder = Path(folder)
     cfg = _vlm_config(folder, base)
+    if not (folder / "tokenizer.json").is_file():
+        raise CheckpointError(f"{folder / 'tokenizer.json'}: missing (the VLM's tokenizer is needed)")
+    files = sorted(folder.glob("*.safetensors"))
+    if not files:
+        raise CheckpointError(f"{folder}: no .safetensors weights")
     torch.manual_seed(seed)
     model = XR1Model(cfg).to(TORCH_DTYPES[cfg.dtype])
     ours = model.state_dict()
-    loaded = 0
-    for key, t in _hf_tensors(folder).items():
-        if key not in ours or not (key.startswith("model.") or key == "lm_head.weight"):
-            raise CheckpointError(f"{folder}: tensor {key} is not a Qwen3-VL tensor xr1 knows")
-        if tuple(t.shape) != tuple(ours[key].shape):
-            raise CheckpointError(f"{folder}: tensor {key} has shape {tuple(t.shape)}, "
-                                  f"its config.json implies {tuple(ours[key].shape)}")
-        with torch.no_grad():
-            ours[key].copy_(t)  # bit-equal when the dtypes agree (the preset's dtype otherwise)
-        loaded += 1
-    want = [k for k in ours if k.startswith("model.")]
-    missing = [k for k in want if k not in set(_hf_tensors(folder))]
+    seen: set[str] = set()
+    for f in files:  # one tensor in memory at a time, copied straight into the model
+        try:
+            with safe_open(str(f), framework="pt") as h, torch.no_grad():
+                for key in h.keys():  # noqa: SIM118 - safe_open API
+                    if key not in ours or not (key.startswith("model.") or key == "lm_head.weight"):
+                        raise CheckpointError(f"{folder}: tensor {key} is not a Qwen3-VL tensor xr1 knows")
+                    t = h.get_tensor(key)
+                    if tuple(t.shape) != tuple(ours[key].shape):
+                        raise CheckpointError(f"{folder}: tensor {key} has shape {tuple(t.shape)}, "
+                                              f"its config.json implies {tuple(ours[key].shape)}")
+                    ours[key].copy_(t)  # bit-equal when the dtypes agree (else the preset's dtype)
+                    seen.add(key)
+        except (SafetensorError, OSError) as e:
+            raise CheckpointError(f"{f}: unreadable safetensors ({e})") from e
+    missing = [k for k in ours if k.startswith("model.") and k not in seen]
     if missing:
         raise CheckpointError(f"{folder}: {len(missing)} VLM tensors missing: {', '.join(missing[:5])}")
-    if not (folder / "tokenizer.json").is_file():
-        raise CheckpointError(f"{folder / 'tokenizer.json'}: missing (the VLM's tokenizer is needed)")
     norm = NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
     return save_checkpoint(out, model, norm, load_tokenizer(folder / "tokenizer.json"))
