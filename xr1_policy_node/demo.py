@@ -30,11 +30,18 @@ PY = sys.executable
 CHECKPOINTS = ROOT / "checkpoints"  # the committed policy and the configs it is served with
 
 
+# Denormalised action std of the tiny random checkpoint. Its outputs are O(1); with unit std
+# that is metres and radians per step, so the arms slam into limits and the table, and the sim
+# cannot track the commands. 0.02 makes the motion a few centimetres: random, but gentle.
+TINY_ACTION_STD = 0.02
+
+
 def make_tiny_checkpoint(out: str, robot_yaml: str | None = None, seed: int = 0) -> str:
     """A tiny random checkpoint shaped for the robot (state/action dims from robot.yaml).
 
     Same as `python -m xr1_policy_node.model init --preset tiny`, with the preset's state and
-    action dimensions set from the robot description, so the node can load it.
+    action dimensions set from the robot description, so the node can load it, and small
+    action stats (TINY_ACTION_STD) so its random motion stays clear of limits and the table.
     """
     from xr1_policy_node.kinematics import RobotDescription
     from xr1_policy_node.kinematics.names import ROBOT_YAML
@@ -43,7 +50,7 @@ def make_tiny_checkpoint(out: str, robot_yaml: str | None = None, seed: int = 0)
     desc = RobotDescription.load(robot_yaml or ROBOT_YAML)
     cfg = get_preset("tiny").replace(state_dim=desc.state_layout.dim,
                                      action_dim=desc.action_layout.dim)
-    init_checkpoint(cfg, seed, out)
+    init_checkpoint(cfg, seed, out, action_std=TINY_ACTION_STD)
     return out
 
 

@@ -45,6 +45,7 @@ from xr1_policy_node.runtime.motion import MotionStage
 from xr1_policy_node.runtime.observation import CAMERA_KEYS
 from xr1_policy_node.runtime.supervisor import WorkerSupervisor
 from xr1_policy_node.runtime.worker import ProcessWorker, ThreadWorker
+from xr1_policy_node.task_action import InstructionActionServer
 
 NODE_NAME = "xr1_policy_node"
 BASE_FRAME = "base_link"  # REP-105: the twist is in the robot's base frame
@@ -127,6 +128,9 @@ class PolicyNode(LifecycleNode):
         self.create_service(Trigger, "~/reset_faults", self._on_reset_faults)
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                                qos.DIAGNOSTICS_QOS)
+        # Where instructions become episodes (the executor of a split pair only runs chunks).
+        self._goals = (InstructionActionServer(self, cfg.success_topic)
+                       if cfg.role != "executor" else None)
         self._control_thread: ControlThread | None = None
         self._control_timer = None
         self._active = False  # commands are published only while active
@@ -277,6 +281,48 @@ class PolicyNode(LifecycleNode):
                 return
             what = self.ctl.on_instruction(payload, now)
         self.get_logger().info(f"instruction {what}")
+
+    # ------------------------------------------------------------------ for the task action
+    @property
+    def commanding(self) -> bool:
+        """Active (lifecycle) and configured: instructions are carried out."""
+        return self._active and self.ctl is not None
+
+    def now(self) -> float:
+        return self._now()
+
+    @staticmethod
+    def steady() -> float:
+        return time.monotonic()
+
+    def status_snapshot(self) -> StatusSnapshot | None:
+        with self._lock:
+            return None if self.ctl is None else self.ctl.status(self._now())
+
+    def start_goal_instruction(self, text: str) -> str:
+        """Start an episode for an action goal: '' once started, else why it was not."""
+        from xr1_policy_node.runtime.instruction import InstructionError, validate_instruction
+
+        payload = text.encode("utf-8")
+        try:
+            if not validate_instruction(payload, self.cfg.max_instruction_bytes):
+                return "empty instruction: nothing to do (publish '' on instruction to pause)"
+        except InstructionError as e:
+            self._bad_input("execute_instruction", e.code, str(e), self._now())
+            return str(e)
+        with self._lock:
+            if self.ctl is None or not self._active:
+                return (f"the node is not active (lifecycle state "
+                        f"{self._state_machine.current_state[1]})")
+            what = self.ctl.on_instruction(payload, self._now())
+        self.get_logger().info(f"instruction (action goal) {what}")
+        return ""
+
+    def pause_goal_instruction(self) -> None:
+        """A cancelled or timed-out goal: pause, so the robot holds where it is."""
+        with self._lock:
+            if self.ctl is not None:
+                self.ctl.on_instruction(b"", self._now())
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Apply live parameters atomically (all or none, between two ticks); refuse the rest
@@ -435,6 +481,9 @@ class PolicyNode(LifecycleNode):
         self._stop_ticking()
         self._hold()
         self._active = False
+        if self._goals is not None:
+            self._goals.destroy()
+            self._goals = None
         self._close_worker()
 
 

@@ -11,9 +11,11 @@ checked against the shape the config implies; a problem names the file and the t
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import torch
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
@@ -233,10 +235,16 @@ def load_checkpoint(ckpt: Path | str, device: str | torch.device = "cpu", dtype:
 
 
 def init_checkpoint(cfg: XR1Config, seed: int, out: Path | str,
-                    max_shard_bytes: int = DEFAULT_SHARD_BYTES) -> Path:
-    """A random-initialised checkpoint, deterministic in `seed` (identity norm stats)."""
+                    max_shard_bytes: int = DEFAULT_SHARD_BYTES, action_std: float = 1.0) -> Path:
+    """A random-initialised checkpoint, deterministic in `seed`.
+
+    Norm stats are the identity, except that actions are denormalised with `action_std`: a
+    random model's outputs are O(1), so a small std keeps its motion small in SI units.
+    """
     torch.manual_seed(seed)
     model = XR1Model(cfg).to(TORCH_DTYPES[cfg.dtype])
     norm = NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
+    if action_std != 1.0:
+        norm = dataclasses.replace(norm, action_std=np.full_like(norm.action_std, action_std))
     return save_checkpoint(out, model, norm, load_tokenizer(), max_shard_bytes)
 

@@ -58,6 +58,10 @@ class NodeConfig:
     camera_state_tolerance_s: float = 0.25
     # Longest accepted instruction in UTF-8 bytes; longer ones are rejected (not truncated).
     max_instruction_bytes: int = 1024
+    # Task detector (std_msgs/Bool, latched) that ends an execute_instruction goal with
+    # success; the sim bridge publishes it. "" = none: goals run until cancelled, replaced or
+    # timed out.
+    success_topic: str = "sim/success"
     # Compute everything but publish no command (JointTrajectory / Twist).
     dry_run: bool = False
     # Where inference runs: "process" (own process, images via shared memory) or "thread"

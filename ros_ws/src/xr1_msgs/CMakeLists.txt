@@ -5,6 +5,8 @@ find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(action_msgs REQUIRED)
 
 # The ROS 2 Jazzy wheels on PyPI export CMake targets with include directories of the machine
 # they were built on (/opt/python/cp311-cp311/...). On a real Jazzy install this does nothing;
@@ -14,7 +16,8 @@ include(cmake/fix_wheel_include_dirs.cmake OPTIONAL)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ActionChunk.msg"
   "msg/PolicyStatus.msg"
-  DEPENDENCIES std_msgs sensor_msgs
+  "action/ExecuteInstruction.action"
+  DEPENDENCIES std_msgs sensor_msgs builtin_interfaces action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

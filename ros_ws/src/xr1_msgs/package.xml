@@ -3,7 +3,7 @@
 <package format="3">
   <name>xr1_msgs</name>
   <version>0.1.0</version>
-  <description>Messages of the xr1 policy-serving stack: action chunks and policy status.</description>
+  <description>Interfaces of the xr1 policy-serving stack: action chunks, policy status and the ExecuteInstruction action.</description>
   <maintainer email="xr1-maintainers@example.com">xr1 maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -12,6 +12,8 @@
 
   <depend>std_msgs</depend>
   <depend>sensor_msgs</depend>
+  <depend>builtin_interfaces</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
   <member_of_group>rosidl_interface_packages</member_of_group>
