@@ -17,6 +17,7 @@ inputs_hash() {
   cat pyproject.toml scripts/setup.sh scripts/build_msgs.sh \
       ros_ws/src/xr1_msgs/package.xml ros_ws/src/xr1_msgs/CMakeLists.txt \
       ros_ws/src/xr1_msgs/cmake/*.cmake ros_ws/src/xr1_msgs/msg/*.msg \
+      ros_ws/src/tf2_msgs/package.xml ros_ws/src/tf2_msgs/CMakeLists.txt ros_ws/src/tf2_msgs/msg/*.msg \
       $( [ -f "$APT_LIST" ] && echo "$APT_LIST" ) 2>/dev/null | sha256sum | cut -d' ' -f1
   echo "ros=${ROS_DISTRO:-pip}"
 }

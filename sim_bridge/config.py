@@ -35,6 +35,11 @@ class SimConfig:
     camera_width: int = 224
     camera_height: int = 224
 
+    # --- robot model, TF, odometry, camera info (sim_bridge/robot_state.py) ---
+    robot_state_enabled: bool = True  # publish robot_description, /tf, /tf_static, odom and each camera_info
+    # prepended to every frame id (TF, odom, images, camera info), like robot_state_publisher's
+    frame_prefix: str = ""
+
     # --- commands and watchdog ---
     watchdog_timeout_ms: float = 500.0  # sim ms without a command -> hold / zero base velocity
     position_tolerance: float = 1e-6  # rad or m a commanded position may exceed a limit by
@@ -72,6 +77,8 @@ class SimConfig:
     milestones_topic: str = "sim/milestones"
     stats_topic: str = "sim/stats"
     action_chunk_topic: str = "xr1/action_chunk"
+    robot_description_topic: str = "robot_description"
+    odom_topic: str = "odom"
 
     # --- scripted expert (publishes ActionChunks from privileged state) ---
     expert_enabled: bool = False
@@ -93,6 +100,9 @@ class SimConfig:
             raise ValueError("sim config: cube ranges need min <= max")
         if self.expert_replan_steps <= 0:
             raise ValueError("sim config: expert_replan_steps must be positive")
+        if self.frame_prefix.startswith("/") or any(c.isspace() for c in self.frame_prefix):
+            raise ValueError(f"sim config: frame_prefix {self.frame_prefix!r}: tf2 frame ids "
+                             "take no leading '/' and no whitespace (e.g. 'robot1/')")
         if self.control_rate_hz * self.physics_timestep > 1.0 + 1e-9:
             raise ValueError("sim config: control period must be at least one physics step")
 

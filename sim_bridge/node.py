@@ -11,6 +11,7 @@ Topics besides the robot's (docs: sim_bridge/README.md):
   /sim/success    std_msgs/Bool    out, latched: the detector's verdict, on every change
   /sim/milestones std_msgs/String  out, latched: reached/grasped/lifted/placed JSON, on change
   /sim/stats      std_msgs/String  out, 1 Hz: command counters, rejections, frame drops, RTF
+The robot's model, /tf, /tf_static, odom and camera info: sim_bridge/robot_state.py.
 """
 
 from __future__ import annotations
@@ -94,6 +95,8 @@ class SimBridgeNode(Node):
             if cfg.publish_instruction else None)
         topics = {"ego": cfg.ego_camera_topic, "left_wrist": cfg.left_wrist_camera_topic,
                   "right_wrist": cfg.right_wrist_camera_topic}
+        self.robot_state = self._robot_state(cfg, topics) if cfg.robot_state_enabled else None
+        self._frame_ids = {k: cfg.frame_prefix + frame for k, (_, frame) in CAMERAS.items()}
         self.pub_images = {}
         self.renderer: RenderThread | None = None
         if cfg.cameras_enabled:
@@ -136,6 +139,20 @@ class SimBridgeNode(Node):
             f"sim bridge up: {len(self.sim.index.joint_order)} joints, speed {cfg.speed or 'max'}, "
             f"cameras {'on' if cfg.cameras_enabled else 'off'}, episode 0: "
             f"'{self.sim.spec.instruction if self.sim.spec else ''}'")
+
+    def _robot_state(self, cfg: SimConfig, topics: dict[str, str]):  # noqa: ANN202
+        from sim_bridge.robot_state import RobotStatePublisher
+        from xr1_policy_node.kinematics import RobotDescription
+        from xr1_policy_node.kinematics.urdf import robot_urdf
+
+        # the URDF of the robot inside the compiled scene: the MJCF the physics runs
+        urdf = robot_urdf(RobotDescription.load(cfg.resolve(cfg.robot_yaml)), self.sim.model)
+        cameras = ({k: (cam, frame, topics[k]) for k, (cam, frame) in CAMERAS.items()}
+                   if cfg.cameras_enabled else {})
+        return RobotStatePublisher(
+            self, self.sim.model, urdf, frame_prefix=cfg.frame_prefix,
+            description_topic=cfg.robot_description_topic, odom_topic=cfg.odom_topic,
+            cameras=cameras, width=cfg.camera_width, height=cfg.camera_height)
 
     # --- commands in (executor thread) ---
     def _on_trajectory(self, msg: JointTrajectory) -> None:
@@ -224,8 +241,11 @@ class SimBridgeNode(Node):
                 self._publish_episode()
             self.pub_clock.publish(Clock(clock=sec_to_stamp(now)))
             if js is not None:
-                self.pub_js.publish(numpy_to_joint_state(
-                    js.names, js.position, js.velocity, js.effort, stamp=js.stamp))
+                msg = numpy_to_joint_state(js.names, js.position, js.velocity, js.effort,
+                                           stamp=js.stamp)
+                self.pub_js.publish(msg)
+                if self.robot_state is not None:  # tf and odom at the joint state's stamp
+                    self.robot_state.publish_joint_state(js, msg.header.stamp)
             if snap is not None and self.renderer is not None:
                 self.renderer.post(snap)
             if chunk is not None:
@@ -243,9 +263,10 @@ class SimBridgeNode(Node):
         if not self.context.ok():
             return
         for key, img in images.items():
-            frame_id = CAMERAS[key][1]
-            self.pub_images[key].publish(
-                numpy_to_image(img, "rgb8", stamp=snap.time, frame_id=frame_id))
+            msg = numpy_to_image(img, "rgb8", stamp=snap.time, frame_id=self._frame_ids[key])
+            self.pub_images[key].publish(msg)
+            if self.robot_state is not None:
+                self.robot_state.publish_camera_info(key, msg.header)
 
     def _publish_chunk(self, chunk, ref, episode_id: int) -> None:  # noqa: ANN001
         from xr1_msgs_py import ActionChunkData, JointArrays, chunk_to_msg

@@ -18,11 +18,18 @@ from pathlib import Path
 
 from xr1_msgs_py import topics
 
-# The xr1 topics (INTERFACES.md): inputs, chunks, commands, health.
+# The robot's model, TF, odometry and camera info (sim_bridge/robot_state.py, or a real robot's
+# robot_state_publisher and drivers): what RViz / Foxglove's 3D panel draw the robot from.
+# robot_description and /tf_static are latched: recorded even when sent before recording began.
+ROBOT_STATE_TOPICS = [
+    "robot_description", "/tf", "/tf_static", "odom",
+    *(t.rpartition("/")[0] + "/camera_info" for t in topics.CAMERAS.values()),
+]
+# The xr1 topics (INTERFACES.md): inputs, chunks, commands, health, and the robot state above.
 DEFAULT_TOPICS = [
     topics.CAMERA_EGO, topics.CAMERA_LEFT_WRIST, topics.CAMERA_RIGHT_WRIST, topics.JOINT_STATES,
     topics.INSTRUCTION, topics.ESTOP, topics.ACTION_CHUNK, topics.JOINT_TRAJECTORY,
-    topics.CMD_VEL, topics.STATUS, topics.DIAGNOSTICS,
+    topics.CMD_VEL, topics.STATUS, topics.DIAGNOSTICS, *ROBOT_STATE_TOPICS,
 ]
 
 
@@ -62,7 +69,9 @@ def run(topics: list[str], out: Path, duration_s: float, use_sim_time: bool,
         Parameter("use_sim_time", Parameter.Type.BOOL, use_sim_time)])
     log = node.get_logger()
     subscribed: dict[str, object] = {}
-    wanted = set(topics)
+    # Relative names resolve like any node's (namespace, remaps): `camera/ego/image_raw` is
+    # `/camera/ego/image_raw` here, `/robot1/camera/ego/image_raw` under `-r __ns:=/robot1`.
+    wanted = {node.resolve_topic_name(t) for t in topics}
 
     def subscribe_new() -> None:
         for name, types in node.get_topic_names_and_types():
