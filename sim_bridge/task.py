@@ -17,6 +17,25 @@ import numpy as np
 from sim_bridge.config import SimConfig
 
 COLORS = ("red", "green")
+# How an episode's instruction is phrased (sim config `phrasings`). "canonical" is the one
+# sentence the earlier checkpoints know; the policy is trained on "train" (verbs, cube/block,
+# word order) and its language is tested on "heldout", which training never sees.
+PHRASINGS: dict[str, tuple[str, ...]] = {
+    "canonical": ("put the {c} cube in the bin",),
+    "train": (
+        "put the {c} cube in the bin",
+        "place the {c} block into the bin",
+        "pick up the {c} cube and drop it in the bin",
+        "move the {c} block to the bin",
+        "the {c} cube, into the bin",
+        "grab the {c} block and put it in the bin",
+    ),
+    "heldout": (
+        "could you toss the {c} cube into the bin",
+        "bin the {c} block",
+    ),
+}
+PHRASINGS["all"] = PHRASINGS["train"] + PHRASINGS["heldout"]
 
 
 @dataclass(frozen=True)
@@ -86,7 +105,10 @@ def sample_episode(cfg: SimConfig, episode_id: int, seed: int | None = None) -> 
             break
     else:
         raise ValueError("sim config: cube ranges leave no room for two cubes and the bin")
-    instruction = f"put the {target} cube in the bin"
+    # Its own stream: the phrasing never changes where the cubes are for a seed.
+    phrases = PHRASINGS[cfg.phrasings]
+    phrase = phrases[int(np.random.default_rng([seed, episode_id, 11]).integers(len(phrases)))]
+    instruction = phrase.format(c=target)
     return EpisodeSpec(episode_id, seed, cfg.task, target, instruction, poses, bin_xy)
 
 

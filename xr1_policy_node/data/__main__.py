@@ -29,8 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     rec.add_argument("--seeds", required=True, help="A:B (range) or a,b,c")
     rec.add_argument("--out", required=True)
     rec.add_argument("--noise", type=float, default=0.005, help="EE offset std on executed chunks, m")
-    rec.add_argument("--expert", choices=("linear", "min_jerk"), default="linear",
-                     help="constant-speed segments (learnable from state) or the sim's min-jerk")
+    rec.add_argument("--expert", choices=("markov", "linear", "min_jerk"), default="markov",
+                     help="markov: every chunk from the measured state (the default); linear: "
+                          "constant-speed segments on the clock; min_jerk: the sim's expert")
     rec.add_argument("--max-frames", type=int, default=0,
                      help="stop each episode after this many camera frames (0: the whole "
                           "episode); e.g. 1 for first frames only, to probe the cube choice")

@@ -53,7 +53,9 @@ class DemoOptions:
     extra_s: float = 2.0  # give up this long after the plan ends
     frame_timeout_s: float = 10.0  # max wait for the recorder to receive one frame
     max_frames: int = 0  # stop after this many camera frames (0: the whole episode)
-    expert: str = "linear"  # "linear": constant-speed segments (expert_linear.py); "min_jerk"
+    # "markov": every chunk planned from the measured state (expert_markov.py); "linear":
+    # constant-speed segments on the clock (expert_linear.py); "min_jerk": the sim's own expert.
+    expert: str = "markov"
 
 
 @dataclass(frozen=True)
@@ -81,14 +83,15 @@ class DemoRecorder:
         from xr1_policy_node.kinematics.chunk_solver import ChunkSolver
 
         from .expert_linear import LinearExpert
+        from .expert_markov import MarkovExpert
 
         self.cfg = cfg
         self.opt = options or DemoOptions()
         self.sim = SimCore(cfg)
-        if self.opt.expert not in ("linear", "min_jerk"):
-            raise ValueError(f"expert must be 'linear' or 'min_jerk', got {self.opt.expert!r}")
-        self.expert = (LinearExpert(self.sim) if self.opt.expert == "linear"
-                       else ScriptedExpert(self.sim))
+        experts = {"markov": MarkovExpert, "linear": LinearExpert, "min_jerk": ScriptedExpert}
+        if self.opt.expert not in experts:
+            raise ValueError(f"expert must be one of {sorted(experts)}, got {self.opt.expert!r}")
+        self.expert = experts[self.opt.expert](self.sim)
         self.ik = ChunkSolver(self.expert.codec.desc)  # the IK the policy node runs
         self.renderer = CameraRenderer(self.sim.model, cfg.camera_width, cfg.camera_height,
                                        {k: cam for k, (cam, _) in CAMERAS.items()})
@@ -285,7 +288,8 @@ class DemoRecorder:
         """
         sim, opt = self.sim, self.opt
         acts = np.array(actions, dtype=np.float64)
-        if opt.noise_m > 0 and phase not in GRIPPER_PHASES:
+        quiet = getattr(self.expert, "quiet_phases", GRIPPER_PHASES)
+        if opt.noise_m > 0 and phase not in quiet:
             offset = self._rng.normal(0.0, opt.noise_m, size=3)
             # the offset is in each arm's reference EE frame (the layout's 0:3 and 7:10 slices)
             acts[:, 0:3] += offset

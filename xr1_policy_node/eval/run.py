@@ -244,7 +244,31 @@ def summarise(outcomes: list[EpisodeOutcome]) -> dict[str, object]:
         "end_to_end_latency_p99_ms": 1e3 * last.get("end_to_end_latency_p99", float("nan")),
         "by_target": {t: sum(o.success for o in outcomes if o.target == t)
                       / max(1, sum(o.target == t for o in outcomes)) for t in ("red", "green")},
+        "by_phrasing": by_phrasing(outcomes),
     }
+
+
+def phrasing_of(instruction: str) -> str:
+    """The instruction with its colour replaced by {c}: the template it was made from."""
+    from sim_bridge.task import COLORS
+
+    words = instruction.split(" ")
+    return " ".join("{c}" if w in COLORS else w for w in words)
+
+
+def by_phrasing(outcomes: list[EpisodeOutcome]) -> dict[str, dict]:
+    """Per instruction template: episodes, successes, and whether training saw it."""
+    from sim_bridge.task import PHRASINGS
+
+    seen = set(PHRASINGS["train"]) | set(PHRASINGS["canonical"])
+    out: dict[str, dict] = {}
+    for o in outcomes:
+        row = out.setdefault(phrasing_of(o.instruction), {"episodes": 0, "success": 0})
+        row["episodes"] += 1
+        row["success"] += int(o.success)
+    for key, row in out.items():
+        row["in_training"] = key in seen
+    return dict(sorted(out.items(), key=lambda kv: (not kv[1]["in_training"], kv[0])))
 
 
 def table(outcomes: list[EpisodeOutcome], summary: dict) -> str:
@@ -256,6 +280,11 @@ def table(outcomes: list[EpisodeOutcome], summary: dict) -> str:
     p = summary["progress"]
     lines.append(f"| **all {summary['episodes']}** | | **{100 * summary['success_rate']:.0f}%** | "
                  + " | ".join(f"{100 * p[m]:.0f}%" for m in MILESTONES) + " | |")
+    lines.append("")
+    lines += ["| phrasing | in training | success |", "|---|---|---|"]
+    for key, row in summary["by_phrasing"].items():
+        lines.append(f"| {key} | {'yes' if row['in_training'] else '**no**'} | "
+                     f"{row['success']} / {row['episodes']} |")
     lines.append("")
     lines.append(f"inference latency p50 {summary['inference_latency_p50_ms']:.0f} ms, p99 "
                  f"{summary['inference_latency_p99_ms']:.0f} ms; observation-to-command p50 "
