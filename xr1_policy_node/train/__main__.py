@@ -23,7 +23,7 @@ POLICY_FILES = ("config.json", "model.safetensors", "norm_stats.safetensors", "t
                 "tokenizer_config.json")
 
 
-def _config_for(init: str, seed: int, out: Path):
+def _config_for(init: str, seed: int, out: Path, tokenizer: str = "qwen3"):
     """(model config, a function making the init checkpoint once the instructions are known)."""
     from xr1_policy_node.model.checkpoint import init_checkpoint, load_config
     from xr1_policy_node.model.presets import PRESETS, get_preset
@@ -31,7 +31,8 @@ def _config_for(init: str, seed: int, out: Path):
     from .preset import PRESET_NAME, init_small_checkpoint, small_config
 
     if init == PRESET_NAME:
-        return small_config(vocab_size=1), lambda instr: init_small_checkpoint(out / "init", seed, instr)
+        cfg = small_config(None if tokenizer == "qwen3" else 1)  # sizes only: the data's key
+        return cfg, lambda instr: init_small_checkpoint(out / "init", seed, instr, tokenizer)
     if init in PRESETS:
         cfg = get_preset(init)
         return cfg, lambda instr: init_checkpoint(cfg, seed, out / "init")
@@ -73,6 +74,9 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", nargs="+", required=True, help="bag directories (or folders of them)")
     p.add_argument("--init", required=True, help="preset name (random init) or checkpoint directory")
+    p.add_argument("--tokenizer", choices=("qwen3", "words"), default="qwen3",
+                   help="xr1-small's tokenizer: Qwen3's own (no unknown words) or the earlier "
+                        "word-level vocabulary of the data's instructions")
     p.add_argument("--out", required=True, help="training directory (resumes when it has last/)")
     p.add_argument("--export", default=None, help="copy the final policy checkpoint here")
     p.add_argument("--cache", default=None, help="dataset cache directory (.npy, reused)")
@@ -104,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    cfg, make_init = _config_for(args.init, args.seed, out)
+    cfg, make_init = _config_for(args.init, args.seed, out, args.tokenizer)
     arrays = load_data(args, cfg)
     episodes = np.arange(len(arrays.instructions))
     n_val = min(args.val_episodes, max(0, len(episodes) - 1))

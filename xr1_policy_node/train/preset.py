@@ -4,11 +4,12 @@ What changes against `tiny`, and why:
   * state_dim 38: the robot's state layout (robot.yaml state_layout), not tiny's 32;
   * views of 64x64 (max_pixels): 4 tokens per view after the 2x2 merge; the cubes stay a few
     pixels wide in the ego view and large in the wrist views;
-  * a word-level vocabulary of a few dozen tokens instead of Qwen3's 151,936 rows: the
-    embedding would otherwise be 97% of the parameters and 39 MB of the checkpoint. The
-    tokenizer.json in the checkpoint carries the vocabulary, and the config's special-token ids
-    (image/vision start/end/video) point into it, so the unchanged loader and Preprocessor
-    accept it (they look the special tokens up by name and check the ids agree). Unknown words
+  * the tokenizer: Qwen3's own (`tokenizer="qwen3"`, the default since #15), so no word of an
+    instruction is unknown; its 151,936-row embedding (tied with the LM head) is 9.7 M
+    parameters and 39 MB of the checkpoint, at no cost per inference (a lookup) and about
+    one AdamW update of 9.7 M floats per training step. The earlier checkpoints used a
+    word-level vocabulary of a few dozen tokens (`tokenizer="words"`): the tokenizer.json in
+    the checkpoint carries it, the config's special-token ids point into it, and unknown words
     map to a plain (non-special) `<unk>` token;
   * a DiT of width 64 and a vision tower of width 64 (tiny: 32), still under 1 M parameters;
   * noise_scale 0 at inference: this small a model's flow samples scatter by centimetres at
@@ -62,13 +63,21 @@ def build_tokenizer(extra_text: str = ""):
     return PreTrainedTokenizerFast(tokenizer_object=tk)
 
 
-def small_config(vocab_size: int) -> XR1Config:
+TOKENIZERS = ("qwen3", "words")
+
+
+def small_config(vocab_size: int | None = None) -> XR1Config:
+    """vocab_size None: Qwen3's vocabulary and special-token ids (as `tiny`); else a word-level
+    vocabulary of that size with the special tokens first."""
     base = tiny()
-    text = dict(base.vlm["text_config"], vocab_size=vocab_size)
+    text = dict(base.vlm["text_config"])
+    ids = {}
+    if vocab_size is not None:
+        text["vocab_size"] = vocab_size
+        ids = {name: SPECIAL_TOKENS.index(tok) for name, tok in (
+            ("image_token_id", "<|image_pad|>"), ("video_token_id", "<|video_pad|>"),
+            ("vision_start_token_id", "<|vision_start|>"), ("vision_end_token_id", "<|vision_end|>"))}
     vision = dict(base.vlm["vision_config"], hidden_size=64, intermediate_size=128, num_heads=4)
-    ids = {name: SPECIAL_TOKENS.index(tok) for name, tok in (
-        ("image_token_id", "<|image_pad|>"), ("video_token_id", "<|video_pad|>"),
-        ("vision_start_token_id", "<|vision_start|>"), ("vision_end_token_id", "<|vision_end|>"))}
     return base.replace(
         name=PRESET_NAME,
         vlm={**base.vlm, "text_config": text, "vision_config": vision, **ids},
@@ -82,16 +91,24 @@ def small_config(vocab_size: int) -> XR1Config:
     )
 
 
-def init_small_checkpoint(out: Path | str, seed: int, instructions: list[str] = ()) -> Path:
-    """A random-initialised `xr1-small` checkpoint whose vocabulary covers `instructions`."""
+def init_small_checkpoint(out: Path | str, seed: int, instructions: list[str] = (),
+                          tokenizer: str = "qwen3") -> Path:
+    """A random-initialised `xr1-small` checkpoint: Qwen3's tokenizer, or ("words") a
+    word-level vocabulary that covers `instructions`."""
     import torch
 
     from xr1_policy_node.model.checkpoint import save_checkpoint
     from xr1_policy_node.model.modeling import TORCH_DTYPES, XR1Model
     from xr1_policy_node.model.norm import NormStats
+    from xr1_policy_node.model.prompt import load_tokenizer
 
-    tok = build_tokenizer(" ".join(instructions))
-    cfg = small_config(vocab_size=len(tok))
+    if tokenizer not in TOKENIZERS:
+        raise ValueError(f"tokenizer must be one of {TOKENIZERS}, got {tokenizer!r}")
+    if tokenizer == "qwen3":
+        tok, cfg = load_tokenizer(), small_config()
+    else:
+        tok = build_tokenizer(" ".join(instructions))
+        cfg = small_config(vocab_size=len(tok))
     torch.manual_seed(seed)
     model = XR1Model(cfg).to(TORCH_DTYPES[cfg.dtype])
     norm = NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
