@@ -120,6 +120,18 @@ def test_deterministic_with_seed_and_prefix_cache(policy, cfg):
     assert not d.prefix_cache_hit and not np.array_equal(a.actions, d.actions)
 
 
+def test_sampled_noise_two_inferences_of_one_observation_differ_and_are_finite(policy, cfg):
+    assert cfg.noise_scale == 1.0  # served as the paper does: a sample of the flow
+    obs = make_obs(cfg, 8)
+    prefix = np.full((3, cfg.action_dim), 0.01, np.float32)
+    a = policy.infer(obs, "go", prefix=prefix).actions  # no seed: fresh noise each call
+    b = policy.infer(obs, "go", prefix=prefix).actions
+    assert np.isfinite(a).all() and np.isfinite(b).all()
+    np.testing.assert_array_equal(a[:3], prefix)  # the committed prefix stays clean ...
+    np.testing.assert_array_equal(b[:3], prefix)
+    assert np.abs(a[3:] - b[3:]).max() > 1e-4  # ... the rest is a new sample
+
+
 def test_noise_scale_zero_is_one_deterministic_chunk_per_observation(cfg, tokenizer):
     from xr1_policy_node.model.config import ConfigError
 

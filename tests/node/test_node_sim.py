@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from node_helpers import bridge_args, node_args, publish_cli, status_summary, wait_until
+from node_helpers import Listener, bridge_args, node_args, publish_cli, status_summary, wait_until
 
 from xr1_policy_node.kinematics import RobotDescription
 from xr1_policy_node.kinematics.names import ROBOT_YAML
@@ -41,15 +41,28 @@ def _limits(names):
 
 def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, probe,
                                                                       tiny_checkpoint):
+    from xr1_msgs.msg import ActionChunk
+
+    from xr1_msgs_py import qos, topics
+
     # The shipped config: the node on sim time (/clock from the bridge).
     bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint)
-    _instruct(probe)
-    s0 = probe.last_status()
-    t0 = time.monotonic()
-    time.sleep(6.0)
-    cmds = probe.commands_since(t0)
-    s = probe.last_status()
+    chunks = Listener(ActionChunk, topics.ACTION_CHUNK, qos.CHUNK_QOS)
+    try:
+        _instruct(probe)
+        s0 = probe.last_status()
+        t0 = time.monotonic()
+        time.sleep(6.0)
+        cmds = probe.commands_since(t0)
+        s = probe.last_status()
+        prefixes = [m.prefix_length for m in chunks.msgs]
+    finally:
+        chunks.close()
     assert node.alive() and bridge.alive(), node.log()[-3000:]
+    # In steady state every chunk was inferred with a clean prefix of the executing chunk's
+    # committed actions (config/node.yaml: max_prefix_steps 6); only the episode's first is not.
+    assert len(prefixes) >= 5 and prefixes[0] == 0, prefixes
+    assert all(0 < p <= 6 for p in prefixes[2:]), prefixes
     sim_dt = _sec(s.header.stamp) - _sec(s0.header.stamp)
     rate = (s.commands_published - s0.commands_published) / sim_dt
     # A timing figure (bench/node_bench.py has it); here only "ticking, not stalled", as this

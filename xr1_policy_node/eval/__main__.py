@@ -30,11 +30,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", default="0:20", help="A:B or a,b,c (held out: training used 1000+)")
     p.add_argument("--speed", type=float, default=1.0, help="sim seconds per wall second")
     p.add_argument("--episode-s", type=float, default=25.0, help="sim s before an episode fails")
+    p.add_argument("--phrasings", default="", choices=("", "canonical", "train", "heldout", "all"),
+                   help="instruction wording set (default: the sim config's)")
     p.add_argument("--out", default="build/eval")
     args = p.parse_args(argv)
     opt = EvalOptions(checkpoint=args.checkpoint, sim_config=args.sim_config,
                       node_config=args.node_config, seeds=_seeds(args.seeds), speed=args.speed,
-                      episode_s=args.episode_s, log_dir=f"{args.out}/logs")
+                      episode_s=args.episode_s, log_dir=f"{args.out}/logs",
+                      phrasings=args.phrasings)
     outcomes = evaluate(opt)
     summary = write_outputs(outcomes, args.out)
     print(table(outcomes, summary))

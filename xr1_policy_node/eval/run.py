@@ -33,6 +33,7 @@ class EvalOptions:
     settle_s: float = 0.3  # sim s after `placed` before the next reset
     startup_timeout_s: float = 180.0
     torch_threads: int = 1  # OMP threads of the node's inference (2+ spin on a busy machine)
+    phrasings: str = ""  # instruction wording set for the bridge (sim_bridge/task.py); "": the config's
     log_dir: str = "build/eval/logs"
 
 
@@ -167,8 +168,10 @@ def evaluate(opt: EvalOptions, progress: bool = True) -> list[EpisodeOutcome]:
     log_dir.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": str(opt.torch_threads)}
     py = sys.executable
+    phrasings = ["--ros-args", "-p", f"phrasings:={opt.phrasings}"] if opt.phrasings else []
     bridge = _Proc("bridge", [py, "-m", "sim_bridge", "--config", opt.sim_config,
-                              "--seed", str(opt.seeds[0]), "--speed", str(opt.speed)], log_dir, env)
+                              "--seed", str(opt.seeds[0]), "--speed", str(opt.speed), *phrasings],
+                   log_dir, env)
     node = _Proc("node", [py, "-m", "xr1_policy_node", "--config", opt.node_config,
                           "--checkpoint", str(opt.checkpoint)], log_dir, env)
     procs = [bridge, node]
