@@ -462,7 +462,9 @@ class PolicyNode(LifecycleNode):
         self._diag_pub.publish(diagnostics_msg(
             snap, self.get_name(), self.get_clock().now().to_msg(),
             {"control_thread": "timer (sim time)" if ct is None else
-             f"SCHED_FIFO {ct.priority}" if ct.realtime else "normal priority"}))
+             f"SCHED_FIFO {ct.priority}" if ct.realtime else "normal priority",
+             # deadlines the wall-clock control thread missed (overruns; not made up later)
+             "control_deadline_misses": 0 if ct is None else ct.skipped}))
         if snap.mode != self._last_mode or snap.faults != self._last_faults:
             text = (f"mode={snap.mode.name} episode={snap.episode_id} "
                     f"faults={list(snap.faults)} "
@@ -538,6 +540,7 @@ def diagnostics_msg(s: StatusSnapshot, name: str, stamp, extra: dict | None = No
         for q in ("p50", "p99"):
             values[f"{key}_{q}"] = getattr(s, f"{key}_{q}")
     values["control_period_max"] = s.control_period_max
+    values.update(s.counters)
     values.update(extra or {})
     for code in s.faults:
         values[f"fault.{code}"] = s.fault_details.get(code, "")

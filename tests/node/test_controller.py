@@ -351,3 +351,23 @@ def test_bad_joint_state_and_images_are_faults_not_crashes(rig_factory):
     rig.ctl.on_image("ego", np.zeros((10, 10, 3), np.uint8), t, t)
     f = rig.ctl.faults(t)
     assert "bad_joint_state" in f and "bad_image:ego" in f
+
+
+def test_counters_reach_the_diagnostics_message(rig_factory):
+    from builtin_interfaces.msg import Time
+
+    from xr1_policy_node.node import diagnostics_msg
+
+    rig = rig_factory()
+    t = rig.now()
+    rig.ctl.on_bad_input("joint_states", "bad_joint_state", "missing joints", t)
+    rig.ctl.on_bad_input("ego", "bad_image:ego", "encoding bgr16", t)
+    rig.ctl.on_bad_input("ego", "bad_image:ego", "encoding bgr16", t)
+    snap = rig.ctl.status(t)
+    assert snap.counters["rejected.bad_image:ego"] == 2
+    assert snap.counters["rejected.bad_joint_state"] == 1
+    assert snap.counters["smoother_errors"] == 0 and "smoother_underruns" in snap.counters
+    values = {kv.key: kv.value for kv in diagnostics_msg(
+        snap, "xr1_policy_node", Time(), {"control_deadline_misses": 3}).status[0].values}
+    assert values["rejected.bad_image:ego"] == "2" and values["control_deadline_misses"] == "3"
+    assert values["smoother_underruns"] == str(snap.counters["smoother_underruns"])

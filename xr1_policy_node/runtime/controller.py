@@ -470,4 +470,6 @@ class Controller:
             obs_to_chunk_p99=self.lat_obs_chunk.percentile(99),
             worker_state=self.worker.worker.state if self.worker.worker else "restarting",
             worker_restarts=self.worker.restarts,
-            fault_details={k: v for k, v in self._details.items()})
+            fault_details={k: v for k, v in self._details.items()},
+            counters={**self.motion.counters(),
+                      **{f"rejected.{k}": v for k, v in self.buffer.rejected_by_code.items()}})

@@ -49,3 +49,5 @@ class StatusSnapshot:
     worker_state: str = ""
     worker_restarts: int = 0
     fault_details: dict[str, str] = field(default_factory=dict)
+    # Counts since start for /diagnostics: smoother errors and underruns, rejected inputs by code.
+    counters: dict[str, int] = field(default_factory=dict)

@@ -43,6 +43,12 @@ class MotionStage:
         self.clamps_total = 0
         self.smoother_errors = 0  # waypoints ruckig refused (the motion braked instead)
 
+    def counters(self) -> dict[str, int]:
+        """Since start: waypoints ruckig refused, and underruns (a moving waypoint reached with
+        nothing after it: the smoother braked)."""
+        return {"smoother_errors": self.smoother_errors,
+                "smoother_underruns": self._smoother.underruns}
+
     @property
     def seeded(self) -> bool:
         return self._pos is not None

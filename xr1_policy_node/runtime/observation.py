@@ -61,6 +61,7 @@ class ObservationBuffer:
         # Rejected inputs by source: last reason (cleared when a good sample arrives).
         self._rejected: dict[str, str] = {}
         self.rejected_total = 0
+        self.rejected_by_code: dict[str, int] = {}  # since start, for /diagnostics
 
     @property
     def camera_keys(self) -> tuple[str, ...]:
@@ -94,6 +95,7 @@ class ObservationBuffer:
         """Record a malformed input (converted elsewhere) so it shows up in faults."""
         self._rejected[source] = code
         self.rejected_total += 1
+        self.rejected_by_code[code] = self.rejected_by_code.get(code, 0) + 1
 
     def latest_q(self) -> np.ndarray | None:
         return None if self._state is None else self._state.value
