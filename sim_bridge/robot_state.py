@@ -23,7 +23,6 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import TransformStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo
 from std_msgs.msg import Header, String
 from tf2_msgs.msg import TFMessage
@@ -32,21 +31,12 @@ from sim_bridge.camera_info import Intrinsics, camera_intrinsics
 from sim_bridge.odometry import PlanarOdometry
 from sim_bridge.sim import JointStateSample
 from sim_bridge.tf_tree import Edge, TfTree
+from xr1_msgs_py import qos, topics
 
-TF_TOPIC = "/tf"
-TF_STATIC_TOPIC = "/tf_static"
+TF_TOPIC, TF_STATIC_TOPIC = topics.TF, topics.TF_STATIC
 ODOM_FRAME = "odom"
-# robot_state_publisher's QoS for robot_description and tf2's for /tf_static: late joiners
-# (RViz, a recorder) still get the one message.
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)  # tf2_ros' default
-
-
-def camera_info_topic(image_topic: str) -> str:
-    """`camera/ego/image_raw` -> `camera/ego/camera_info` (image_transport's convention)."""
-    head, _, _ = image_topic.rpartition("/")
-    return f"{head}/camera_info" if head else "camera_info"
+LATCHED_QOS, TF_QOS = qos.LATCHED_QOS, qos.TF_QOS
+camera_info_topic = topics.camera_info_topic
 
 
 def camera_info_msg(k: Intrinsics, header: Header) -> CameraInfo:
@@ -78,8 +68,9 @@ class RobotStatePublisher:
         self.pub_description = node.create_publisher(String, description_topic, LATCHED_QOS)
         self.pub_static = node.create_publisher(TFMessage, TF_STATIC_TOPIC, LATCHED_QOS)
         self.pub_tf = node.create_publisher(TFMessage, TF_TOPIC, TF_QOS)
-        self.pub_odom = node.create_publisher(Odometry, odom_topic, 10)
-        self.pub_info = {k: node.create_publisher(CameraInfo, camera_info_topic(t), 10)
+        self.pub_odom = node.create_publisher(Odometry, odom_topic, qos.ROBOT_STATE_QOS)
+        self.pub_info = {k: node.create_publisher(CameraInfo, camera_info_topic(t),
+                                                  qos.ROBOT_STATE_QOS)
                          for k, (_, _, t) in cameras.items()}
         self._cache: dict[str, TransformStamped] = {}
         self.pub_description.publish(String(data=urdf))

@@ -47,6 +47,13 @@ DIAGNOSTICS_QOS = _profile(ReliabilityPolicy.RELIABLE, 10)
 CLOCK_QOS = _profile(ReliabilityPolicy.BEST_EFFORT, 1)
 
 # Default QoS of each topic of the stack.
+# robot_state_publisher's QoS for robot_description and tf2's for /tf_static: late joiners
+# (RViz, a recorder) still get the one message.
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)  # tf2_ros' default
+ROBOT_STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)  # odom, camera_info
+
 QOS_BY_TOPIC: dict[str, QoSProfile] = {
     topics.CAMERA_EGO: SENSOR_QOS,
     topics.CAMERA_LEFT_WRIST: SENSOR_QOS,
@@ -60,4 +67,9 @@ QOS_BY_TOPIC: dict[str, QoSProfile] = {
     topics.STATUS: STATUS_QOS,
     topics.DIAGNOSTICS: DIAGNOSTICS_QOS,
     topics.CLOCK: CLOCK_QOS,
+    topics.ROBOT_DESCRIPTION: LATCHED_QOS,
+    topics.TF: TF_QOS,
+    topics.TF_STATIC: LATCHED_QOS,
+    topics.ODOM: ROBOT_STATE_QOS,
+    **{t: ROBOT_STATE_QOS for t in topics.CAMERA_INFOS.values()},
 }

@@ -24,6 +24,21 @@ ACTION_CHUNK = "xr1/action_chunk"
 STATUS = "xr1/status"
 DIAGNOSTICS = "/diagnostics"  # global
 CLOCK = "/clock"  # global
+# The robot's model, TF, odometry and camera info: what a robot runs beside its drivers
+# (robot_state_publisher, the base controller, camera drivers); the sim bridge stands in.
+ROBOT_DESCRIPTION = "robot_description"
+TF = "/tf"  # global, as tf2 has it (frame_prefix tells robots apart)
+TF_STATIC = "/tf_static"
+ODOM = "odom"
+
+
+def camera_info_topic(image_topic: str) -> str:
+    """`camera/ego/image_raw` -> `camera/ego/camera_info` (image_transport's convention)."""
+    head, _, _ = image_topic.rpartition("/")
+    return f"{head}/camera_info" if head else "camera_info"
+
+
+CAMERA_INFOS: dict[str, str] = {key: camera_info_topic(t) for key, t in CAMERAS.items()}
 
 # topic -> message type, as `pkg/msg/Type` (what `topic pub/echo` accept).
 TYPES: dict[str, str] = {
@@ -39,4 +54,9 @@ TYPES: dict[str, str] = {
     STATUS: "xr1_msgs/msg/PolicyStatus",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
     CLOCK: "rosgraph_msgs/msg/Clock",
+    ROBOT_DESCRIPTION: "std_msgs/msg/String",
+    TF: "tf2_msgs/msg/TFMessage",
+    TF_STATIC: "tf2_msgs/msg/TFMessage",
+    ODOM: "nav_msgs/msg/Odometry",
+    **{t: "sensor_msgs/msg/CameraInfo" for t in CAMERA_INFOS.values()},
 }

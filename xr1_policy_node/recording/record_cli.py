@@ -21,10 +21,8 @@ from xr1_msgs_py import topics
 # The robot's model, TF, odometry and camera info (sim_bridge/robot_state.py, or a real robot's
 # robot_state_publisher and drivers): what RViz / Foxglove's 3D panel draw the robot from.
 # robot_description and /tf_static are latched: recorded even when sent before recording began.
-ROBOT_STATE_TOPICS = [
-    "robot_description", "/tf", "/tf_static", "odom",
-    *(t.rpartition("/")[0] + "/camera_info" for t in topics.CAMERAS.values()),
-]
+ROBOT_STATE_TOPICS = [topics.ROBOT_DESCRIPTION, topics.TF, topics.TF_STATIC, topics.ODOM,
+                      *topics.CAMERA_INFOS.values()]
 # The xr1 topics (INTERFACES.md): inputs, chunks, commands, health, and the robot state above.
 DEFAULT_TOPICS = [
     topics.CAMERA_EGO, topics.CAMERA_LEFT_WRIST, topics.CAMERA_RIGHT_WRIST, topics.JOINT_STATES,

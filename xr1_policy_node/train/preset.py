@@ -12,9 +12,11 @@ What changes against `tiny`, and why:
     the checkpoint carries it, the config's special-token ids point into it, and unknown words
     map to a plain (non-special) `<unk>` token;
   * a DiT of width 64 and a vision tower of width 64 (tiny: 32), still under 1 M parameters;
-  * noise_scale 0 at inference: this small a model's flow samples scatter by centimetres at
-    the grasp; integrating from the prior's mean gave 4/6 in-process successes where sampled
-    noise gave 1/6 (same checkpoint, same scenes). Training is unchanged (noise ~ N(0, I)).
+  * noise_scale 1 at inference since #15 (a sample of the flow, as the paper serves it). The
+    earlier checkpoints were served with 0 (the ODE from the prior's mean): their samples
+    scattered by centimetres at the grasp (4/6 in-process successes at 0, 1/6 at 1).
+    checkpoints/README.md has the side-by-side of the current one. Training is the same either
+    way (noise ~ N(0, I)).
 """
 
 from __future__ import annotations
@@ -87,7 +89,7 @@ def small_config(vocab_size: int | None = None) -> XR1Config:
         state_dim=38,
         min_pixels=32 * 32,
         max_pixels=IMAGE_SIDE * IMAGE_SIDE,
-        noise_scale=0.0,
+        noise_scale=1.0,
     )
 
 
