@@ -11,6 +11,7 @@ import dataclasses
 import math
 import threading
 import time
+from collections import deque
 
 import numpy as np
 from builtin_interfaces.msg import Duration
@@ -123,6 +124,11 @@ class PolicyNode(LifecycleNode):
         else:
             self._chunk_pub = self.create_publisher(ActionChunk, topics.ACTION_CHUNK,
                                                     qos.CHUNK_QOS)
+            # Chunks leave on the executor thread, not the control thread: the tick queues
+            # them and triggers this guard condition (message conversion off the 100 Hz path).
+            self._chunk_queue: deque = deque()
+            self._chunk_gc = self.create_guard_condition(self._publish_chunks,
+                                                         callback_group=status)
         self._status_pub = self.create_publisher(PolicyStatus, topics.STATUS, qos.STATUS_QOS)
         # An operator's "I have looked": clears latched model faults, inference is retried.
         self.create_service(Trigger, "~/reset_faults", self._on_reset_faults)
@@ -397,7 +403,13 @@ class PolicyNode(LifecycleNode):
             chunks, self.ctl.published_chunks = self.ctl.published_chunks, []
         if cmd is not None:
             self._publish_command(cmd)
-        for ch in chunks:
+        if chunks:
+            self._chunk_queue.extend(chunks)
+            self._chunk_gc.trigger()
+
+    def _publish_chunks(self) -> None:
+        while self._chunk_queue:
+            ch = self._chunk_queue.popleft()
             self._chunk_pub.publish(chunk_to_msg(ActionChunkData(
                 actions=ch.actions, stamp=ch.stamp, chunk_id=ch.chunk_id,
                 episode_id=ch.episode_id, step_dt=ch.step_dt,
