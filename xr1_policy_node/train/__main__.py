@@ -74,6 +74,9 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--data", nargs="+", required=True, help="bag directories (or folders of them)")
     p.add_argument("--init", required=True, help="preset name (random init) or checkpoint directory")
+    p.add_argument("--freeze-embeddings", action="store_true",
+                   help="keep the token embedding at its init (with Qwen3's vocabulary it costs "
+                        "half of a small model's step)")
     p.add_argument("--tokenizer", choices=("qwen3", "words"), default="qwen3",
                    help="xr1-small's tokenizer: Qwen3's own (no unknown words) or the earlier "
                         "word-level vocabulary of the data's instructions")
@@ -122,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
                        seed=args.seed, ckpt_every=args.ckpt_every, val_every=args.val_every,
                        max_minutes=args.max_minutes, threads=args.threads,
                        keep_every=args.keep_every, early_frames=args.early_frames,
-                       early_weight=args.early_weight)
+                       early_weight=args.early_weight, freeze_embeddings=args.freeze_embeddings)
     tuner = FineTuner(init, arrays, train_idx, val_idx, norm, out, opt)
     print(f"[train] {len(train_idx)} train / {len(val_idx)} val samples; model {tuner.model.cfg.name}, "
           f"{sum(t.numel() for t in tuner.model.parameters()):,} parameters; "

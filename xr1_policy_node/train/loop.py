@@ -48,6 +48,11 @@ class TrainOptions:
     # the choice of cube (from instruction and images) is learnt from them alone.
     early_frames: int = 0
     early_weight: float = 1.0
+    # Keep the token embedding (tied with the LM head) at its initial values. With Qwen3's
+    # 151,936-row vocabulary its dense gradient and AdamW update cost as much as the rest of
+    # a small model's step (xr1-small: 2.0 vs 3.6 steps/s); random rows still tell the
+    # instruction's tokens apart, and no loss here trains the LM head.
+    freeze_embeddings: bool = False
 
 
 def lr_at(step: int, opt: TrainOptions) -> float:
@@ -87,6 +92,8 @@ class FineTuner:
         if self.train_idx.size == 0:
             raise ValueError("no training samples")
         model, _, tokenizer = load_checkpoint(init_ckpt)
+        if opt.freeze_embeddings:
+            model.model.language_model.embed_tokens.weight.requires_grad_(False)
         self.tokenizer = tokenizer
         self.norm = norm
         self.pre = Preprocessor(model.cfg, tokenizer)
