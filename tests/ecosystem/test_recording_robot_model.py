@@ -19,6 +19,7 @@ import rclpy
 from geometry_msgs.msg import Twist
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.executors import SingleThreadedExecutor
 from rosbags.highlevel import AnyReader
 
 from sim_bridge.tf_tree import Edge, chain
@@ -41,12 +42,12 @@ def stop(proc: subprocess.Popen, timeout: float = 30) -> str:
     return proc.stdout.read() if proc.stdout else ""
 
 
-def wait_until(cond, timeout: float, what: str, node) -> None:  # noqa: ANN001
+def wait_until(cond, timeout: float, what: str, executor) -> None:  # noqa: ANN001
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if cond():
             return
-        rclpy.spin_once(node, timeout_sec=0.1)
+        executor.spin_once(timeout_sec=0.1)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
@@ -79,12 +80,15 @@ def record_demo(bag: Path) -> None:
                               cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                               text=True)
     recorder = None
-    if not rclpy.ok():
-        rclpy.init()
-    node = rclpy.create_node(f"bag_test_driver_{os.getpid()}")
+    # A context of its own: the default one belongs to tests that init and shut it down.
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node(f"bag_test_driver_{os.getpid()}", context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
     try:
         wait_until(lambda: node.count_publishers("/tf") and node.count_publishers("/camera/ego/camera_info"),
-                   90, "the bridge's robot state", node)
+                   90, "the bridge's robot state", executor)
         time.sleep(1.0)  # robot_description and /tf_static were published well before recording
         recorder = subprocess.Popen(
             [PY, "-m", "xr1_policy_node.recording", "record", "--out", str(bag), "--use-sim-time",
@@ -92,13 +96,13 @@ def record_demo(bag: Path) -> None:
             cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         wait_until(lambda: node.count_subscribers("/tf_static") and node.count_subscribers("/robot_description")
                    and node.count_subscribers("/camera/right_wrist/camera_info"), 60,
-                   "the recorder's subscriptions", node)
+                   "the recorder's subscriptions", executor)
         pub = node.create_publisher(Twist, "/cmd_vel", COMMAND_QOS)
         twist = Twist()
         twist.linear.x, twist.angular.z = -0.15, 0.4  # backwards: forwards the arms meet the table
         for _ in range(40):
             pub.publish(twist)
-            rclpy.spin_once(node, timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
         pub.publish(Twist())
         time.sleep(0.5)
         out = stop(recorder, timeout=60)
@@ -106,7 +110,9 @@ def record_demo(bag: Path) -> None:
     finally:
         if recorder is not None:
             recorder.kill()
+        executor.shutdown()
         node.destroy_node()
+        ctx.try_shutdown()
         out = stop(bridge)
         assert "Traceback" not in out, out
 

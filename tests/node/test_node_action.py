@@ -14,6 +14,7 @@ from node_helpers import bridge_args, node_args, publish_cli, wait_until
 
 pytestmark = pytest.mark.slow
 SUCCESS_TOPIC = "xr1_test/success"
+EXECUTING = ("RUNNING", "DEGRADED")  # DEGRADED: chunks late on a loaded machine, still running
 
 
 class GoalClient:
@@ -63,7 +64,7 @@ def serving(procs, probe):
     wait_until(lambda: len(probe.commands_since(time.monotonic() - 1.0)) > 20, 90, "commands")
     # Warm up (the worker process's first chunk), then pause: the goals start from IDLE.
     publish_cli("/instruction", "std_msgs/msg/String", "{data: 'wave'}")
-    probe.wait_status(lambda s: s.mode_name == "RUNNING", 90, "the first chunk")
+    probe.wait_status(lambda s: s.mode_name in EXECUTING, 90, "the first chunk")
     publish_cli("/instruction", "std_msgs/msg/String", "{data: ''}")
     probe.wait_status(lambda s: s.mode_name == "IDLE", 30, "paused")
     return node, GoalClient(probe)
@@ -86,12 +87,12 @@ def test_goal_outcomes_success_timeout_cancel_replace_and_bad_goals(serving, pro
     assert res.outcome == R.OUTCOME_TIMED_OUT, res.reason
     assert 2.0 <= res.elapsed.sec + res.elapsed.nanosec * 1e-9 < 4.0
     assert res.chunks > 0
-    assert goals.feedback and {f.mode_name for _, f in goals.feedback} & {"RUNNING", "WAITING"}
+    assert goals.feedback and {f.mode_name for _, f in goals.feedback} & {*EXECUTING, "WAITING"}
     probe.wait_status(lambda s: s.mode_name == "IDLE", 10, "paused after the time limit")
 
     # Success: a true from the detector after the goal started.
     handle = goals.send("wave")
-    probe.wait_status(lambda s: s.mode_name == "RUNNING", 30, "running")
+    probe.wait_status(lambda s: s.mode_name in EXECUTING, 30, "running")
     goals.announce_success(True)
     res = goals.result(handle)
     assert res.outcome == R.OUTCOME_SUCCEEDED and res.chunks > 0, res.reason
@@ -99,7 +100,7 @@ def test_goal_outcomes_success_timeout_cancel_replace_and_bad_goals(serving, pro
 
     # The latched true of the last episode does not end the next goal; a cancel does, and holds.
     handle = goals.send("wave")
-    probe.wait_status(lambda s: s.mode_name == "RUNNING", 30, "running again")
+    probe.wait_status(lambda s: s.mode_name in EXECUTING, 30, "running again")
     time.sleep(1.0)
     cancel = handle.cancel_goal_async()
     wait_until(cancel.done, 10, "cancel response")
@@ -121,7 +122,7 @@ def test_goal_outcomes_success_timeout_cancel_replace_and_bad_goals(serving, pro
 
     # E-stop aborts the goal.
     handle = goals.send("wave")
-    probe.wait_status(lambda s: s.mode_name == "RUNNING", 30, "running before the e-stop")
+    probe.wait_status(lambda s: s.mode_name in EXECUTING, 30, "running before the e-stop")
     probe.publish_estop(True)
     res = goals.result(handle)
     assert res.outcome == R.OUTCOME_ABORTED and "e-stop" in res.reason, res.reason
