@@ -37,6 +37,9 @@ class SimConfig:
 
     # --- robot model, TF, odometry, camera info (sim_bridge/robot_state.py) ---
     robot_state_enabled: bool = True  # publish robot_description, /tf, /tf_static, odom and each camera_info
+    # /tf and odom rate [Hz, sim time], each at a joint state's stamp (robot_state_publisher
+    # caps its rate the same way): every joint state cost the physics loop 0.6 ms
+    tf_rate_hz: float = 50.0
     # prepended to every frame id (TF, odom, images, camera info), like robot_state_publisher's
     frame_prefix: str = ""
 
@@ -88,7 +91,7 @@ class SimConfig:
     expert_chunk_dt: float = 1.0 / 30.0  # s between actions in a chunk
 
     def __post_init__(self) -> None:
-        positive = ("physics_timestep", "control_rate_hz", "joint_state_rate_hz",
+        positive = ("physics_timestep", "control_rate_hz", "joint_state_rate_hz", "tf_rate_hz",
                     "camera_rate_hz", "watchdog_timeout_ms", "expert_chunk_dt")
         for name in positive:
             value = getattr(self, name)

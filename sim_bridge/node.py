@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import threading
 import time
 import typing
@@ -96,6 +97,7 @@ class SimBridgeNode(Node):
         topics = {"ego": cfg.ego_camera_topic, "left_wrist": cfg.left_wrist_camera_topic,
                   "right_wrist": cfg.right_wrist_camera_topic}
         self.robot_state = self._robot_state(cfg, topics) if cfg.robot_state_enabled else None
+        self._next_tf = -math.inf
         self._frame_ids = {k: cfg.frame_prefix + frame for k, (_, frame) in CAMERAS.items()}
         self.pub_images = {}
         self.renderer: RenderThread | None = None
@@ -244,7 +246,12 @@ class SimBridgeNode(Node):
                 msg = numpy_to_joint_state(js.names, js.position, js.velocity, js.effort,
                                            stamp=js.stamp)
                 self.pub_js.publish(msg)
-                if self.robot_state is not None:  # tf and odom at the joint state's stamp
+                period = 1.0 / self.cfg.tf_rate_hz
+                # tf and odom at the joint state's stamp, at most tf_rate_hz (and at once
+                # when the clock went back: a reset)
+                if self.robot_state is not None and (js.stamp >= self._next_tf - 1e-9
+                                                     or js.stamp < self._next_tf - 2 * period):
+                    self._next_tf = js.stamp + period
                     self.robot_state.publish_joint_state(js, msg.header.stamp)
             if snap is not None and self.renderer is not None:
                 self.renderer.post(snap)

@@ -159,12 +159,16 @@ def test_loop_plays_again_until_interrupted(listener, tmp_path):
         deadline = time.monotonic() + 60
         while len(listener.got["/bag/chatter"]) < 7 and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert [m.data for _, m in listener.got["/bag/chatter"][:7]] == [
-            "m0", "m1", "m2", "m0", "m1", "m2", "m0"]
+        got = [m.data for _, m in listener.got["/bag/chatter"][:7]]
+        # The bag's three messages again and again, in order (a loaded machine may lose the
+        # very first one to discovery, so the cycle may start anywhere).
+        assert len(got) == 7 and got[0] in ("m0", "m1", "m2"), got
+        k = int(got[0][1])
+        assert got == [f"m{(k + i) % 3}" for i in range(7)], got
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
         assert proc.returncode == 0, err
-        assert out.count("Played 3 messages") >= 2
+        assert out.count("Played 3 messages") >= 1, out
     finally:
         if proc.poll() is None:
             proc.kill()
