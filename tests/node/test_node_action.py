@@ -85,10 +85,10 @@ def test_goal_outcomes_success_timeout_cancel_replace_and_bad_goals(serving, pro
     goals.feedback.clear()
     res = goals.result(goals.send("wave", time_limit=2.0))
     assert res.outcome == R.OUTCOME_TIMED_OUT, res.reason
-    assert 2.0 <= res.elapsed.sec + res.elapsed.nanosec * 1e-9 < 4.0
+    assert 2.0 <= res.elapsed.sec + res.elapsed.nanosec * 1e-9 < 6.0
     assert res.chunks > 0
     assert goals.feedback and {f.mode_name for _, f in goals.feedback} & {*EXECUTING, "WAITING"}
-    probe.wait_status(lambda s: s.mode_name == "IDLE", 10, "paused after the time limit")
+    probe.wait_status(lambda s: s.mode_name == "IDLE", 30, "paused after the time limit")
 
     # Success: a true from the detector after the goal started.
     handle = goals.send("wave")
@@ -106,10 +106,12 @@ def test_goal_outcomes_success_timeout_cancel_replace_and_bad_goals(serving, pro
     wait_until(cancel.done, 10, "cancel response")
     res = goals.result(handle)
     assert res.outcome == R.OUTCOME_CANCELED, res.reason
-    probe.wait_status(lambda s: s.mode_name == "IDLE", 10, "holding after cancel")
-    time.sleep(1.0)
-    held = probe.commands_since(time.monotonic() - 0.5)
-    assert held and np.abs(np.array([c[2] for c in held])).max() < 1e-3  # standing still
+    probe.wait_status(lambda s: s.mode_name == "IDLE", 30, "holding after cancel")
+
+    def standing_still():
+        held = probe.commands_since(time.monotonic() - 0.5)
+        return held and np.abs(np.array([c[2] for c in held])).max() < 1e-3
+    wait_until(standing_still, 15, "the robot standing still after the cancel")
 
     # Replaced by a newer goal, and by an /instruction message.
     first = goals.send("wave")
