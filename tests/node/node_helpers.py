@@ -92,6 +92,16 @@ class OwnContextNode:
             except Exception:  # context shut down under us at teardown
                 return
 
+    def on_executor(self, start_future):
+        """Run `start_future()` on the spinning thread and return a future of its result.
+
+        rclpy's ActionClient registers a request only after sending it, with no lock: called
+        from another thread, a fast answer can arrive first and be dropped as "unexpected"."""
+        async def relay():
+            return await start_future()
+
+        return self._exec.create_task(relay)
+
     def call(self, srv_type, service: str, request, timeout: float = 20.0,
              answer_timeout: float | None = None):
         """Call a service (waiting up to `timeout` for it) and wait for its response."""

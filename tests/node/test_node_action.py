@@ -38,15 +38,15 @@ class GoalClient:
         assert self.client.wait_for_server(timeout_sec=60), "execute_instruction not offered"
         goal = self.Action.Goal(instruction=instruction, time_limit=Duration(
             sec=int(time_limit), nanosec=int(round((time_limit % 1) * 1e9))))
-        future = self.client.send_goal_async(goal, feedback_callback=lambda m: self.feedback.append(
-            (time.monotonic(), m.feedback)))
+        future = self.probe.on_executor(lambda: self.client.send_goal_async(
+            goal, feedback_callback=lambda m: self.feedback.append((time.monotonic(), m.feedback))))
         wait_until(future.done, 30, "goal response")
         handle = future.result()
         assert handle.accepted
         return handle
 
     def result(self, handle, timeout: float = 30.0):
-        future = handle.get_result_async()
+        future = self.probe.on_executor(handle.get_result_async)
         wait_until(future.done, timeout, "goal result")
         return future.result().result
 
@@ -102,7 +102,7 @@ def test_goal_outcomes_success_timeout_cancel_replace_and_bad_goals(serving, pro
     handle = goals.send("wave")
     probe.wait_status(lambda s: s.mode_name in EXECUTING, 30, "running again")
     time.sleep(1.0)
-    cancel = handle.cancel_goal_async()
+    cancel = probe.on_executor(handle.cancel_goal_async)
     wait_until(cancel.done, 10, "cancel response")
     res = goals.result(handle)
     assert res.outcome == R.OUTCOME_CANCELED, res.reason

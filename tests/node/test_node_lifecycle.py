@@ -49,7 +49,8 @@ def test_lifecycle_transitions_gate_the_commands(procs, probe):
     assert _transition(probe, "activate") and _state(probe) == "active"
     wait_until(lambda: len(probe.commands_since(time.monotonic() - 1.0)) > 20, 60, "commands")
     publish_cli("/instruction", "std_msgs/msg/String", "{data: 'wave'}")
-    probe.wait_status(lambda s: s.mode_name == "RUNNING", 60, "running")
+    # DEGRADED: running with late chunks, as a loaded machine makes them.
+    probe.wait_status(lambda s: s.mode_name in ("RUNNING", "DEGRADED"), 60, "running")
 
     t0 = time.monotonic()
     assert _transition(probe, "deactivate") and _state(probe) == "inactive"
