@@ -37,9 +37,10 @@ from xr1_msgs_py.image import image_to_numpy
 from xr1_msgs_py.joint_state import JointArrays, joint_state_to_numpy
 from xr1_msgs_py.stamps import sec_to_stamp, stamp_to_sec
 from xr1_policy_node.paths import resolve_path
+from xr1_policy_node.runtime.chunk import Chunk
 from xr1_policy_node.runtime.config import NodeConfig
 from xr1_policy_node.runtime.control_thread import ControlThread
-from xr1_policy_node.runtime.controller import Command, Controller, ExternalChunk
+from xr1_policy_node.runtime.controller import Command, Controller
 from xr1_policy_node.runtime.jobs import PolicySpec
 from xr1_policy_node.runtime.modes import Mode, StatusSnapshot
 from xr1_policy_node.runtime.motion import MotionStage
@@ -351,7 +352,7 @@ class PolicyNode(LifecycleNode):
         with self._lock:
             self.cfg = new
             if self.ctl is not None:
-                self.ctl.cfg = new
+                self.ctl.apply_config(new)
         self.get_logger().info("parameters set: " + ", ".join(f"{k}={v!r}" for k, v in changes.items()))
         return SetParametersResult(successful=True)
 
@@ -386,9 +387,9 @@ class PolicyNode(LifecycleNode):
         with self._lock:
             if self.ctl is None:  # not configured
                 return
-            self.ctl.on_chunk(ExternalChunk(
-                actions=np.asarray(data.actions), stamp=data.stamp, chunk_id=data.chunk_id,
-                episode_id=data.episode_id, step_dt=data.step_dt, reference_q=ref,
+            self.ctl.on_chunk(Chunk(
+                chunk_id=data.chunk_id, episode_id=data.episode_id, stamp=data.stamp,
+                step_dt=data.step_dt, actions=np.asarray(data.actions), reference_q=ref,
                 prefix_length=data.prefix_length, source=data.source,
                 inference_latency=data.inference_latency,
                 layout_version=data.layout_version), now)

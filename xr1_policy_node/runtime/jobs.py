@@ -2,7 +2,8 @@
 
 ``infer``: re-express the committed prefix relative to the new observation's state, run the
 policy, reject non-finite output, and solve IK for the whole chunk (so the control process only
-interpolates). ``solve``: IK only, for the executor role that receives raw chunks over DDS.
+interpolates; not for a request with solve_ik=False: the inference role leaves IK to its
+executor). ``solve``: IK only, for the executor role that receives raw chunks over DDS.
 """
 
 from __future__ import annotations
@@ -42,6 +43,8 @@ class InferRequest:
     warm_q: np.ndarray  # IK warm start (commanded joints now)
     prefix_actions: np.ndarray | None = None  # (P, D) in the old chunk's reference frame
     prefix_reference_q: np.ndarray | None = None
+    # False in the inference role of a split pair: its executor solves IK, once.
+    solve_ik: bool = True
 
 
 @dataclass(frozen=True)
@@ -148,9 +151,14 @@ class JobRunner:
         if not np.all(np.isfinite(actions)):
             return JobResult(req.request_id, req.episode_id, req.stamp, error="model_nan",
                              detail="policy returned non-finite actions", timings=timings)
+        n_prefix = 0 if prefix is None else len(prefix)
+        if not req.solve_ik:
+            return JobResult(req.request_id, req.episode_id, req.stamp, actions=actions,
+                             reference_q=np.asarray(req.q, dtype=np.float64),
+                             prefix_length=n_prefix, timings=timings)
         res = self._solve(req.request_id, req.episode_id, req.stamp, actions, req.q, req.warm_q,
                           timings)
-        return _with_prefix(res, 0 if prefix is None else len(prefix))
+        return _with_prefix(res, n_prefix)
 
     def solve(self, req: SolveRequest) -> JobResult:
         actions = np.asarray(req.actions, dtype=np.float32)

@@ -49,6 +49,10 @@ class MotionStage:
         return {"smoother_errors": self.smoother_errors,
                 "smoother_underruns": self._smoother.underruns}
 
+    def count_clamps(self, clamps: int) -> None:
+        """Clamps applied upstream (IK targets of an accepted chunk) join the guard's."""
+        self.clamps_total += int(clamps)
+
     @property
     def seeded(self) -> bool:
         return self._pos is not None

@@ -16,28 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-@dataclass(frozen=True)
-class PlannedChunk:
-    """A chunk after IK: joint targets per step plus what it came from."""
-
-    chunk_id: int
-    episode_id: int
-    stamp: float  # observation stamp [s] (node clock)
-    step_dt: float  # [s]
-    positions: np.ndarray  # (H, n) joint targets, robot joint order
-    base_twist: np.ndarray  # (H, 3) vx, vy, wz
-    actions: np.ndarray  # (H, D) raw actions relative to reference_q
-    reference_q: np.ndarray  # (n,)
-    prefix_length: int = 0
-    clamps: int = 0
-    source: str = ""
-    inference_latency: float = float("nan")
-    image_stamp: float = float("nan")  # oldest image stamp of the observation [s]
-
-    @property
-    def horizon(self) -> int:
-        return len(self.positions)
+from xr1_policy_node.runtime.chunk import Chunk
 
 
 @dataclass(frozen=True)
@@ -60,12 +39,15 @@ class ChunkClock:
         self._history = history_s
         self.scale = 1.0
 
-    def advance(self, now: float) -> float:
+    def advance(self, now: float, limit: float | None = None) -> float:
+        """C(now); with `limit`, the clock stops there (it never runs backwards)."""
         if self._t:
             dt = now - self._t[-1]
             if dt <= 0:
                 return self._c[-1]
             c = self._c[-1] + self.scale * dt
+            if limit is not None and c > limit:
+                c = max(limit, self._c[-1])
         else:
             c = 0.0
         self._t.append(now)
@@ -100,7 +82,7 @@ class ChunkScheduler:
 
     def __init__(self) -> None:
         self.clock = ChunkClock()
-        self.chunk: PlannedChunk | None = None
+        self.chunk: Chunk | None = None
         self._origin = 0.0  # chunk clock value at the chunk's stamp
         self._index = -1  # last index handed out
         # Chunk-clock limit while a request is in flight: never run past its committed prefix.
@@ -109,13 +91,25 @@ class ChunkScheduler:
         self.chunks_dropped = 0
         self.actions_dropped = 0
 
+    def freeze(self, at: float) -> None:
+        """Never run the chunk clock past `at` (the end of the prefix a request committed)."""
+        self.freeze_at = at
+
+    def unfreeze(self) -> None:
+        self.freeze_at = None
+
+    def set_clock_scale(self, scale: float) -> None:
+        """1.0: real time; < 1 slows the chunk clock (degraded: chunks arrive late)."""
+        self.clock.scale = scale
+
+    def count_dropped(self, chunks: int = 1) -> None:
+        """Chunks that never reached the scheduler (another episode, a fault, e-stop)."""
+        self.chunks_dropped += chunks
+
     def tick(self, now: float) -> None:
-        c_prev = self.clock.value()
-        c = self.clock.advance(now)
-        if self.freeze_at is not None and c > self.freeze_at:
-            # Do not execute uncommitted actions: clamp the clock (kept monotonic).
-            clamped = max(self.freeze_at, c_prev)
-            self.clock._c[-1] = clamped
+        # Do not execute uncommitted actions: a request in flight freezes the clock at the end
+        # of the prefix it committed.
+        self.clock.advance(now, self.freeze_at)
 
     def elapsed(self) -> float:
         """Chunk-clock seconds since the current chunk's stamp."""
@@ -135,7 +129,7 @@ class ChunkScheduler:
     def frozen(self) -> bool:
         return self.freeze_at is not None and self.clock.value() >= self.freeze_at - 1e-9
 
-    def accept(self, chunk: PlannedChunk, now: float) -> bool:
+    def accept(self, chunk: Chunk, now: float) -> bool:
         """Splice in a new chunk aligned by its stamp; False (and counted) if fully expired."""
         elapsed = self.clock.value() - self.clock.at(chunk.stamp)
         start = max(0, int(math.floor(max(0.0, elapsed) / chunk.step_dt + 1e-9)))

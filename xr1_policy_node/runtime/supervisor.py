@@ -30,6 +30,19 @@ class WorkerSupervisor:
     def ready(self) -> bool:
         return self.worker is not None and self.worker.state == READY
 
+    @property
+    def state(self) -> str:
+        return self.worker.state if self.worker is not None else "restarting"
+
+    @property
+    def source(self) -> str:
+        """What produces the chunks (checkpoint name, scripted:NAME, solver)."""
+        return getattr(self.worker, "source", "") if self.worker is not None else ""
+
+    def policy_info(self) -> dict:
+        """What the loaded policy told us ({"horizon", "max_prefix"}; {} when unknown)."""
+        return dict(self.worker.info) if self.worker is not None else {}
+
     def can_submit(self) -> bool:
         return self.worker is not None and self.worker.can_submit()
 

@@ -80,7 +80,8 @@ def _worker_main(conn, spec_json: str, shm_name: str, keys: list[str], shape: li
                     images={k: images[i].copy() for i, k in enumerate(keys)},
                     instruction=header["instruction"], warm_q=arrays["warm_q"],
                     prefix_actions=arrays.get("prefix_actions"),
-                    prefix_reference_q=arrays.get("prefix_reference_q"))
+                    prefix_reference_q=arrays.get("prefix_reference_q"),
+                    solve_ik=header.get("solve_ik", True))
                 res = runner.infer(req)
             else:
                 res = runner.solve(SolveRequest(
@@ -146,7 +147,7 @@ class ProcessWorker(_Base):
         if isinstance(req, InferRequest):
             for i, k in enumerate(self._keys):
                 self._images[i] = req.images[k]
-            header.update(kind="infer", instruction=req.instruction)
+            header.update(kind="infer", instruction=req.instruction, solve_ik=req.solve_ik)
             arrays = {"q": req.q, "warm_q": req.warm_q}
             if req.prefix_actions is not None and len(req.prefix_actions):
                 arrays["prefix_actions"] = np.asarray(req.prefix_actions, dtype=np.float32)

@@ -2,16 +2,17 @@
 
 import numpy as np
 
-from xr1_policy_node.runtime.scheduler import ChunkClock, ChunkScheduler, PlannedChunk
+from xr1_policy_node.runtime.chunk import Chunk
+from xr1_policy_node.runtime.scheduler import ChunkClock, ChunkScheduler
 
 DT = 1 / 30
 
 
 def _chunk(stamp, h=30, n=2, start=0.0, cid=1):
     pos = start + np.arange(h)[:, None] * np.ones((1, n)) * 0.01
-    return PlannedChunk(chunk_id=cid, episode_id=1, stamp=stamp, step_dt=DT, positions=pos,
-                        base_twist=np.zeros((h, 3)), actions=np.zeros((h, 19), np.float32),
-                        reference_q=np.zeros(n))
+    return Chunk(chunk_id=cid, episode_id=1, stamp=stamp, step_dt=DT, positions=pos,
+                 base_twist=np.zeros((h, 3)), actions=np.zeros((h, 19), np.float32),
+                 reference_q=np.zeros(n))
 
 
 def _run(s, t0, t1, dt=0.01):
@@ -80,14 +81,14 @@ def test_prefix_freeze_holds_at_end_of_committed_actions():
     _run(s, 0.0, 0.5)
     actions, ref, first, end = s.committed(0.5, max_steps=3)
     assert first == 15 and len(actions) == 3
-    s.freeze_at = end
+    s.freeze(end)
     idx = _run(s, 0.5, 1.5)  # the next chunk is very late
     assert max(idx) == 17 and s.frozen()  # never beyond the committed prefix (15, 16, 17)
     stop = s.stop_waypoint()
     assert stop.index == 17 and np.all(stop.velocity == 0)
     # The late chunk from the observation at 0.5 resumes at its last prefix action (the same
     # target as the old 17), nothing of it expired beyond the prefix.
-    s.freeze_at = None
+    s.unfreeze()
     assert s.accept(_chunk(0.5, cid=2), 1.5)
     assert s.next_waypoint().index == 2 and s.actions_dropped == 2
     assert _run(s, 1.5, 1.55)[0] == 3

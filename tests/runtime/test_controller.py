@@ -1,7 +1,9 @@
-"""Controller (no ROS): a scripted policy in a real worker, real kinematics, a perfect robot.
+"""Controller (no ROS): a scripted policy, real kinematics, a perfect robot, on a fake clock.
 
-The loop runs in real time at 100 Hz (the worker is asynchronous), feeding back each command
-as the next joint state, as a position-controlled robot would.
+The loop ticks at 100 Hz of fake time with a synchronous worker that answers after a set
+latency (runtime_fakes.InlineWorker), feeding back each command as the next joint state, as a
+position-controlled robot would: nothing sleeps, and machine load cannot change the outcome.
+One test keeps the real process worker (a killed child) and runs in real time.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+from runtime_fakes import InlineWorker
 
 from xr1_policy_node.kinematics import RobotDescription
 from xr1_policy_node.kinematics.names import ROBOT_YAML
@@ -30,19 +33,26 @@ IMG = np.zeros((32, 32, 3), np.uint8)
 
 
 class Rig:
-    """Controller + worker + a robot that reaches every command exactly."""
+    """Controller + worker + a robot that reaches every command exactly.
 
-    def __init__(self, scripted="wave", worker="thread", **cfg_changes) -> None:
+    worker "inline" (default): fake time, answers after `latency` + inference_extra_delay_s;
+    "thread" / "process": the real workers, in real time."""
+
+    def __init__(self, scripted="wave", worker="inline", latency=0.04, **cfg_changes) -> None:
+        self.fake = worker == "inline"
         self.cfg = NodeConfig(scripted_policy=scripted, image_width=32, image_height=32,
-                              worker=worker, **cfg_changes)
+                              worker="thread" if self.fake else worker, **cfg_changes)
         spec = PolicySpec(robot_description=str(ROBOT_YAML), scripted=scripted,
-                          extra_delay_s=self.cfg.inference_extra_delay_s)
-        factory = ((lambda: ThreadWorker(spec)) if worker == "thread" else
-                   (lambda: ProcessWorker(spec, CAMERA_KEYS, (32, 32))))
+                          extra_delay_s=0.0 if self.fake else self.cfg.inference_extra_delay_s)
+        delay = latency + self.cfg.inference_extra_delay_s
+        factory = {"inline": lambda: InlineWorker(spec, self.now, delay),
+                   "thread": lambda: ThreadWorker(spec),
+                   "process": lambda: ProcessWorker(spec, CAMERA_KEYS, (32, 32))}[worker]
+        self.t = 0.0  # fake time
+        self.t0 = time.perf_counter()
         self.sup = WorkerSupervisor(factory, self.cfg.inference_timeout_s, 120.0)
         self.ctl = Controller(self.cfg, MotionStage(DESC, self.cfg.control_dt), self.sup)
         self.q = DESC.home.copy()
-        self.t0 = time.perf_counter()
         self.cameras = set(CAMERA_KEYS)
         self.log: list = []  # (t, command)
         self.tick_count = 0
@@ -53,11 +63,15 @@ class Rig:
             time.sleep(0.05)
 
     def now(self) -> float:
-        return time.perf_counter() - self.t0
+        return self.t if self.fake else time.perf_counter() - self.t0
+
+    def restart_clock(self) -> None:
+        """The sim restarted: its clock is back at 0."""
+        self.t, self.t0 = 0.0, time.perf_counter()
 
     def run(self, seconds: float, until=None) -> None:
         end = self.now() + seconds
-        while self.now() < end:
+        while self.now() < end - 1e-9:
             t = self.now()
             self.ctl.on_joint_state(self.q, t, t)
             if self.tick_count % 3 == 0:
@@ -70,7 +84,10 @@ class Rig:
                 self.log.append((t, cmd))
             if until is not None and until(self):
                 return
-            time.sleep(max(0.0, self.cfg.control_dt - (self.now() - t)))
+            if self.fake:
+                self.t = round(self.t + self.cfg.control_dt, 9)
+            else:
+                time.sleep(max(0.0, self.cfg.control_dt - (self.now() - t)))
 
     def mode(self) -> Mode:
         return self.ctl.mode(self.now())
@@ -293,7 +310,7 @@ def test_after_the_clock_jumps_back_no_command_goes_to_the_old_pose(rig_factory)
     # that arm "already moving", and the policy picked it whatever the instruction said.
     rig = rig_factory()
     _wave_away_from_home(rig)
-    rig.t0 = time.perf_counter()  # the sim restarts: its clock is back at 0 ...
+    rig.restart_clock()  # the sim restarts: its clock is back at 0 ...
     rig.q = DESC.home.copy()  # ... and the robot is home
     n = len(rig.log)
     rig.run(0.3)
@@ -371,3 +388,61 @@ def test_counters_reach_the_diagnostics_message(rig_factory):
         snap, "xr1_policy_node", Time(), {"control_deadline_misses": 3}).status[0].values}
     assert values["rejected.bad_image:ego"] == "2" and values["control_deadline_misses"] == "3"
     assert values["smoother_underruns"] == str(snap.counters["smoother_underruns"])
+
+
+def test_inference_role_runs_no_ik_and_commands_nothing(rig_factory):
+    """A split pair's inference node: chunks leave without a joint plan (its executor solves
+    IK once), no command is produced, and the prefix still goes with each request."""
+    rig = rig_factory(role="inference")
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(3.0)
+    assert rig.log == []  # nothing commanded, no motion stage ran
+    sent = rig.sup.worker.submitted
+    assert len(sent) >= 4 and not any(r.solve_ik for r in sent)
+    assert any(r.prefix_actions is not None for r in sent[1:])
+    chunks = rig.ctl.published_chunks
+    assert len(chunks) >= 4 and all(not c.planned for c in chunks)
+    assert [c.chunk_id for c in chunks] == list(range(1, len(chunks) + 1))
+    assert rig.mode() == Mode.RUNNING and rig.ctl.status(rig.now()).clamps_total == 0
+
+
+def test_executor_role_solves_received_chunks_and_drops_bad_ones(rig_factory):
+    from xr1_policy_node.runtime.chunk import Chunk
+
+    rig = rig_factory(role="executor")
+    rig.run(0.2)
+    d = DESC.action_layout.dim
+    actions = np.zeros((30, d), np.float32)
+    actions[:, 17] = np.linspace(0.0, 0.2, 30)  # waist_yaw delta (layout v1)
+
+    def chunk(cid, stamp, layout="1", dim=d):
+        return Chunk(chunk_id=cid, episode_id=1, stamp=stamp, step_dt=1 / 30,
+                     actions=np.zeros((30, dim), np.float32) if dim != d else actions,
+                     reference_q=rig.q.copy(), layout_version=layout)
+
+    rig.ctl.on_chunk(chunk(1, rig.now(), layout="2"), rig.now())
+    assert "bad_chunk" in rig.ctl.faults(rig.now())
+    rig.ctl.on_chunk(chunk(2, rig.now()), rig.now())
+    rig.run(1.2)
+    s = rig.ctl.status(rig.now())
+    assert s.chunks_received == 2 and s.chunks_dropped == 1 and s.mode == Mode.RUNNING, s
+    waist = [c.positions[DESC.index("waist_yaw")] for _, c in rig.log]
+    assert max(waist) - waist[0] > 0.1  # the solved chunk drove the waist
+    solves = rig.sup.worker.submitted
+    assert len(solves) == 1 and type(solves[0]).__name__ == "SolveRequest"
+    _check_continuous(rig.log)
+
+
+def test_live_config_reaches_the_inference_loop(rig_factory):
+    """`ros2 param set max_prefix_steps 0` while running: the next requests carry no prefix."""
+    import dataclasses
+
+    rig = rig_factory()
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(2.0)
+    sent = rig.sup.worker.submitted
+    assert any(r.prefix_actions is not None for r in sent)
+    rig.ctl.apply_config(dataclasses.replace(rig.cfg, max_prefix_steps=0))
+    n = len(sent)
+    rig.run(2.0)
+    assert len(sent) > n + 2 and all(r.prefix_actions is None for r in sent[n:])

@@ -1,0 +1,51 @@
+"""A synchronous worker on a fake clock, so controller tests neither sleep nor race.
+
+InlineWorker runs the real JobRunner (real scripted policy, real IK) inside poll(): a request
+submitted at fake time t is answered by the first poll at or after t + latency.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from xr1_policy_node.runtime.jobs import InferRequest, JobResult, JobRunner, PolicySpec
+from xr1_policy_node.runtime.worker import READY
+
+
+class InlineWorker:
+    state = READY
+    error = ""
+
+    def __init__(self, spec: PolicySpec, clock: Callable[[], float], latency: float) -> None:
+        self._runner = JobRunner(spec)
+        self.source, self.info = self._runner.source, self._runner.info
+        self._clock, self._latency = clock, latency
+        self._job: tuple[object, float] | None = None  # (request, submitted at)
+        self.submitted: list = []  # every request, for tests that inspect them
+
+    @property
+    def busy(self) -> bool:
+        return self._job is not None
+
+    def busy_for(self) -> float:
+        return 0.0 if self._job is None else self._clock() - self._job[1]
+
+    def can_submit(self) -> bool:
+        return self._job is None
+
+    def submit(self, req) -> bool:
+        if self._job is not None:
+            return False
+        self._job = (req, self._clock())
+        self.submitted.append(req)
+        return True
+
+    def poll(self) -> JobResult | None:
+        if self._job is None or self.busy_for() < self._latency - 1e-9:
+            return None
+        req, _ = self._job
+        self._job = None
+        return self._runner.infer(req) if isinstance(req, InferRequest) else self._runner.solve(req)
+
+    def close(self, timeout: float = 0.0) -> None:
+        self._job = None

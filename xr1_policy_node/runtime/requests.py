@@ -1,0 +1,57 @@
+"""RequestTracker: request ids and the one request in flight to the worker.
+
+An answer counts only if it answers the request in flight; a request is abandoned (its answer
+ignored) on a new instruction, an e-stop, a clock jump, or when the worker that had it is gone.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from xr1_policy_node.runtime.jobs import JobResult
+
+
+class InFlight(NamedTuple):
+    request_id: int
+    episode_id: int
+    image_stamp: float  # oldest image of the observation (nan for a solve request)
+    chunk: object = None  # what the answer completes (a Chunk for a solve request)
+
+
+class RequestTracker:
+    def __init__(self, worker) -> None:
+        self.worker = worker  # a WorkerSupervisor
+        self._next_id = 1
+        self._generation = worker.generation
+        self.in_flight: InFlight | None = None
+
+    def new_id(self) -> int:
+        self._next_id += 1
+        return self._next_id - 1
+
+    def can_submit(self) -> bool:
+        self._follow_worker()
+        return self.in_flight is None and self.worker.can_submit()
+
+    def submit(self, request, episode_id: int, image_stamp: float, chunk=None) -> bool:
+        if not self.worker.submit(request):
+            return False
+        self.in_flight = InFlight(request.request_id, episode_id, image_stamp, chunk)
+        return True
+
+    def answer(self, res: JobResult | None) -> InFlight | None:
+        """The in-flight request `res` answers (now no longer in flight), else None."""
+        self._follow_worker()
+        if res is None or self.in_flight is None or res.request_id != self.in_flight.request_id:
+            return None
+        done, self.in_flight = self.in_flight, None
+        return done
+
+    def abandon(self) -> None:
+        self.in_flight = None
+
+    def _follow_worker(self) -> None:
+        # A worker that died or hung with our request will never answer it.
+        if self.worker.generation != self._generation:
+            self._generation = self.worker.generation
+            self.in_flight = None
