@@ -129,8 +129,6 @@ def load_config(path: str | Path | None) -> SimConfig:
     """Load `sim_bridge: ros__parameters:` from a params YAML (None -> defaults)."""
     if path is None:
         return SimConfig()
-    try:
-        from xr1_msgs_py.params import load_params
-    except ImportError:  # the message layer not installed yet: same contract, local reader
-        from sim_bridge._params import load_params
+    from xr1_msgs_py.params import load_params
+
     return load_params(path, NODE_NAME, SimConfig)

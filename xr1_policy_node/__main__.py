@@ -26,9 +26,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 def load_config(args: argparse.Namespace):
     import yaml
 
+    from xr1_msgs_py.params import load_params
     from xr1_policy_node.paths import resolve_path
     from xr1_policy_node.runtime.config import NodeConfig
-    from xr1_policy_node.runtime.params import load_params
 
     cfg = load_params(resolve_path(args.config), NODE_NAME, NodeConfig)
     changes = {}

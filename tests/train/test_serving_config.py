@@ -3,8 +3,8 @@
 import dataclasses
 from pathlib import Path
 
+from xr1_msgs_py.params import load_params
 from xr1_policy_node.runtime.config import NodeConfig
-from xr1_policy_node.runtime.params import load_params
 
 ROOT = Path(__file__).resolve().parents[2]
 
