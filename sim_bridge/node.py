@@ -16,12 +16,10 @@ The robot's model, /tf, /tf_static, odom and camera info: sim_bridge/robot_state
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import threading
 import time
-import typing
 
 import numpy as np
 import rclpy
@@ -44,6 +42,7 @@ from xr1_msgs_py import (
     COMMAND_QOS,
     INSTRUCTION_QOS,
     SENSOR_QOS,
+    declare_params,
     numpy_to_image,
     numpy_to_joint_state,
     sec_to_stamp,
@@ -52,16 +51,6 @@ from xr1_msgs_py import (
 
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def declare_config(node: Node, cfg: SimConfig) -> SimConfig:
-    """Declare every config field as a typed ROS parameter (overridable by --ros-args)."""
-    hints = typing.get_type_hints(SimConfig)
-    values = {}
-    for f in dataclasses.fields(SimConfig):
-        value = node.declare_parameter(f.name, getattr(cfg, f.name)).value
-        values[f.name] = float(value) if hints[f.name] is float else value
-    return SimConfig(**values)
 
 
 def trajectory_points(msg: JointTrajectory) -> list[TrajectoryPoint]:
@@ -77,7 +66,8 @@ def trajectory_points(msg: JointTrajectory) -> list[TrajectoryPoint]:
 class SimBridgeNode(Node):
     def __init__(self, cfg: SimConfig) -> None:
         super().__init__(NODE_NAME)
-        self.cfg = cfg = declare_config(self, cfg)
+        # every config field a typed ROS parameter (overridable by --ros-args)
+        self.cfg = cfg = declare_params(self, cfg)
         self.sim = SimCore(cfg)
         self._lock = threading.Lock()
         self._stop = threading.Event()
