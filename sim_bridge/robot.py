@@ -8,10 +8,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
-import yaml
+
+if TYPE_CHECKING:
+    from xr1_policy_node.kinematics.description import RobotDescription
 
 BASE_JOINTS = ("base_x", "base_y", "base_yaw")
 CAMERAS = {  # camera key -> (MJCF camera name, image frame_id)
@@ -24,39 +27,36 @@ EE_SITES = {"left": "left_ee", "right": "right_ee"}
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """What the sim needs from robot.yaml: joint order, limits, home posture, base speeds."""
+    """What the sim needs from robot.yaml: joint order, limits, home posture, base speeds
+    (safety.base_vel), taken from its RobotDescription."""
 
     joint_order: tuple[str, ...]
     lower: dict[str, float]  # position limits (-inf / inf when unbounded)
     upper: dict[str, float]
     velocity: dict[str, float]  # |velocity| limits
-    home: dict[str, float]  # start posture; joints not named start at 0
+    home: dict[str, float]  # start posture of every joint (0 where robot.yaml's home omits it)
     base_vel: tuple[float, float, float]  # max |vx|, |vy| (m/s), |wz| (rad/s)
 
     @classmethod
     def load(cls, robot_yaml: Path) -> RobotSpec:
-        robot_yaml = Path(robot_yaml)
-        if not robot_yaml.is_file():
-            raise FileNotFoundError(f"robot description not found: {robot_yaml}")
-        doc = yaml.safe_load(robot_yaml.read_text())
-        try:
-            order = tuple(doc["joint_order"])
-            limits = doc["limits"]
-            lower, upper, vel = {}, {}, {}
-            for name in order:
-                entry = limits[name]
-                pos = entry.get("pos")
-                lower[name] = -np.inf if pos is None else float(pos[0])
-                upper[name] = np.inf if pos is None else float(pos[1])
-                vel[name] = float(entry.get("vel", np.inf))
-            home = {k: float(v) for k, v in (doc.get("home") or {}).items()}
-            bv = doc.get("safety", {}).get("base_vel") or [vel[b] for b in BASE_JOINTS]
-        except (KeyError, TypeError) as err:
-            raise ValueError(f"{robot_yaml}: missing or malformed key {err}") from err
-        unknown = sorted(set(home) - set(order))
-        if unknown:
-            raise ValueError(f"{robot_yaml}: home names joints not in joint_order: {unknown}")
-        return cls(order, lower, upper, vel, home, (float(bv[0]), float(bv[1]), float(bv[2])))
+        """robot.yaml read by the one parser, RobotDescription.load (it cross-checks the MJCF;
+        a missing file or a bad key raises DescriptionError naming the file and the key)."""
+        # local import: the kinematics package loads Pinocchio and ruckig, needed only here
+        from xr1_policy_node.kinematics.description import RobotDescription
+
+        return cls.from_description(RobotDescription.load(robot_yaml))
+
+    @classmethod
+    def from_description(cls, desc: RobotDescription) -> RobotSpec:
+        order = desc.joint_order
+        lim = desc.limits
+        bv = desc.safety.base_vel
+        return cls(order,
+                   {n: float(v) for n, v in zip(order, lim.lower, strict=True)},
+                   {n: float(v) for n, v in zip(order, lim.upper, strict=True)},
+                   {n: float(v) for n, v in zip(order, lim.vel, strict=True)},
+                   {n: float(v) for n, v in zip(order, desc.home, strict=True)},
+                   (float(bv[0]), float(bv[1]), float(bv[2])))
 
     def home_vector(self) -> np.ndarray:
         return np.array([self.home.get(n, 0.0) for n in self.joint_order])
