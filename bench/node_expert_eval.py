@@ -24,7 +24,6 @@ PY = sys.executable
 def run(n: int = 20, speed: float = 2.0) -> dict:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Bool, String
     from xr1_msgs.msg import PolicyStatus
 
@@ -44,8 +43,7 @@ def run(n: int = 20, speed: float = 2.0) -> dict:
     rclpy.init(context=ctx)
     nd = rclpy.create_node("xr1_expert_eval", context=ctx)
     state: dict = {"success": None, "status": None}
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    latched = qos.LATCHED_QOS
     nd.create_subscription(Bool, "/sim/success", lambda m: state.update(success=m.data), latched)
     nd.create_subscription(PolicyStatus, topics.STATUS, lambda m: state.update(status=m),
                            qos.STATUS_QOS)

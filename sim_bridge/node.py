@@ -25,7 +25,6 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Bool, String
@@ -41,6 +40,7 @@ from xr1_msgs_py import (
     CLOCK_QOS,
     COMMAND_QOS,
     INSTRUCTION_QOS,
+    LATCHED_QOS,
     SENSOR_QOS,
     declare_params,
     numpy_to_image,
@@ -48,9 +48,6 @@ from xr1_msgs_py import (
     sec_to_stamp,
     stamp_to_sec,
 )
-
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def trajectory_points(msg: JointTrajectory) -> list[TrajectoryPoint]:

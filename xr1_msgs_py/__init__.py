@@ -22,6 +22,7 @@ _EXPORTS: dict[str, str] = {
     "MODE_NAMES": "status", "mode_name": "status", "mode_value": "status", "set_mode": "status",
     "SENSOR_QOS": "qos", "COMMAND_QOS": "qos", "INSTRUCTION_QOS": "qos", "ESTOP_QOS": "qos",
     "CHUNK_QOS": "qos", "STATUS_QOS": "qos", "DIAGNOSTICS_QOS": "qos", "CLOCK_QOS": "qos",
+    "LATCHED_QOS": "qos",
     "QOS_BY_TOPIC": "qos",
     "ParamsError": "params", "load_params": "params", "declare_params": "params",
     "topics": "topics",

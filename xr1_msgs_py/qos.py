@@ -47,8 +47,9 @@ DIAGNOSTICS_QOS = _profile(ReliabilityPolicy.RELIABLE, 10)
 CLOCK_QOS = _profile(ReliabilityPolicy.BEST_EFFORT, 1)
 
 # Default QoS of each topic of the stack.
-# robot_state_publisher's QoS for robot_description and tf2's for /tf_static: late joiners
-# (RViz, a recorder) still get the one message.
+# Latched (reliable, transient local, keep last 1): robot_state_publisher's QoS for
+# robot_description, tf2's for /tf_static, and the sim bridge's /sim/task, /sim/success,
+# /sim/milestones: late joiners (RViz, a recorder, an evaluator) still get the last message.
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)  # tf2_ros' default

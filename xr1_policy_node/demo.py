@@ -81,7 +81,6 @@ class Monitor:
     def __init__(self) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import Bool, String
         from trajectory_msgs.msg import JointTrajectory
         from xr1_msgs.msg import PolicyStatus
@@ -91,16 +90,14 @@ class Monitor:
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node("xr1_demo_monitor", context=self.ctx)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.status = None
         self.task: dict = {}
         self.success = False
         self.commands = 0
         n = self.node
         n.create_subscription(PolicyStatus, topics.STATUS, self._on_status, qos.STATUS_QOS)
-        n.create_subscription(String, "/sim/task", self._on_task, latched)
-        n.create_subscription(Bool, "/sim/success", self._on_success, latched)
+        n.create_subscription(String, "/sim/task", self._on_task, qos.LATCHED_QOS)
+        n.create_subscription(Bool, "/sim/success", self._on_success, qos.LATCHED_QOS)
         n.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY, self._on_cmd,
                               qos.COMMAND_QOS)
         self.exe = SingleThreadedExecutor(context=self.ctx)

@@ -26,11 +26,11 @@ from builtin_interfaces.msg import Duration
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from std_msgs.msg import Bool
 from xr1_msgs.action import ExecuteInstruction
 
+from xr1_msgs_py.qos import LATCHED_QOS
 from xr1_policy_node.runtime.modes import Mode, StatusSnapshot
 
 if TYPE_CHECKING:
@@ -41,8 +41,7 @@ ACTION_NAME = "execute_instruction"  # relative: moves with the node's namespace
 CHECK_PERIOD_S = 0.1  # how often a running goal is checked (steady clock)
 FEEDBACK_PERIOD_S = 0.5
 # The detector is latched (transient local) and publishes on every change, as the sim's does.
-DETECTOR_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DETECTOR_QOS = LATCHED_QOS
 
 
 @dataclass

@@ -145,11 +145,7 @@ class Probe(OwnContextNode):
         n.create_subscription(Twist, topics.CMD_VEL, self._on_twist, qos.COMMAND_QOS)
         n.create_subscription(JointState, topics.JOINT_STATES, self._on_js, qos.SENSOR_QOS)
         n.create_subscription(PolicyStatus, topics.STATUS, self._on_status, qos.STATUS_QOS)
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        n.create_subscription(Bool, "/sim/success", self._on_success, latched)
+        n.create_subscription(Bool, "/sim/success", self._on_success, qos.LATCHED_QOS)
         self.estop_pub = n.create_publisher(Bool, topics.ESTOP, qos.ESTOP_QOS)
         self.instruction_pub = n.create_publisher(String, topics.INSTRUCTION, qos.INSTRUCTION_QOS)
         self._thread.start()

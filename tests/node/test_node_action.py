@@ -20,16 +20,15 @@ EXECUTING = ("RUNNING", "DEGRADED")  # DEGRADED: chunks late on a loaded machine
 class GoalClient:
     def __init__(self, probe) -> None:
         from rclpy.action import ActionClient
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import Bool
         from xr1_msgs.action import ExecuteInstruction
+
+        from xr1_msgs_py.qos import LATCHED_QOS
 
         self.probe = probe
         self.Action = ExecuteInstruction
         self.client = ActionClient(probe.node, ExecuteInstruction, "execute_instruction")
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.success_pub = probe.node.create_publisher(Bool, SUCCESS_TOPIC, latched)
+        self.success_pub = probe.node.create_publisher(Bool, SUCCESS_TOPIC, LATCHED_QOS)
         self.feedback: list = []
 
     def send(self, instruction: str, time_limit: float = 0.0):

@@ -251,14 +251,12 @@ def test_two_robots_in_two_namespaces_on_one_domain(procs, probe):
     """Two bridge + executor pairs in /robot1 and /robot2 (each sim's /clock remapped into its
     namespace), the bridges' scripted experts publishing chunks: each robot completes its own
     episode, and nothing reaches the root namespace or the other robot."""
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Bool
     from trajectory_msgs.msg import JointTrajectory
 
     from xr1_msgs_py import qos
 
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    latched = qos.LATCHED_QOS
     success: dict[str, bool] = {}
     cmds: dict[str, list] = {"/robot1": [], "/robot2": [], "/": []}
     n = probe.node

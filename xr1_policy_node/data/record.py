@@ -112,42 +112,39 @@ class DemoRecorder:
 
     # --- ROS wiring ---------------------------------------------------------------------
     def _make_publishers(self) -> None:
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import Image, JointState
         from std_msgs.msg import String
         from xr1_msgs.msg import ActionChunk
 
-        from xr1_msgs_py import CHUNK_QOS, CLOCK_QOS, INSTRUCTION_QOS, SENSOR_QOS
+        from xr1_msgs_py import CHUNK_QOS, CLOCK_QOS, INSTRUCTION_QOS, LATCHED_QOS, SENSOR_QOS
 
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
         n = self.pub_node
         self.pub_images = {k: n.create_publisher(Image, t, SENSOR_QOS) for k, t in CAMERA_TOPICS.items()}
         self.pub_js = n.create_publisher(JointState, JOINT_STATES_TOPIC, SENSOR_QOS)
         self.pub_clock = n.create_publisher(Clock, "/clock", CLOCK_QOS)
         self.pub_instruction = n.create_publisher(String, INSTRUCTION_TOPIC, INSTRUCTION_QOS)
         self.pub_chunk = n.create_publisher(ActionChunk, CHUNK_TOPIC, CHUNK_QOS)
-        self.pub_task = n.create_publisher(String, TASK_TOPIC, latched)
-        self.pub_milestones = n.create_publisher(String, MILESTONES_TOPIC, latched)
+        self.pub_task = n.create_publisher(String, TASK_TOPIC, LATCHED_QOS)
+        self.pub_milestones = n.create_publisher(String, MILESTONES_TOPIC, LATCHED_QOS)
 
     def _make_subscriptions(self) -> None:
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import Image, JointState
         from std_msgs.msg import String
         from xr1_msgs.msg import ActionChunk
 
+        from xr1_msgs_py import LATCHED_QOS
+
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
         best_effort = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.topics = {
             **{t: ("sensor_msgs/msg/Image", Image, best_effort) for t in CAMERA_TOPICS.values()},
             JOINT_STATES_TOPIC: ("sensor_msgs/msg/JointState", JointState, best_effort),
             INSTRUCTION_TOPIC: ("std_msgs/msg/String", String, reliable),
             CHUNK_TOPIC: ("xr1_msgs/msg/ActionChunk", ActionChunk, reliable),
-            TASK_TOPIC: ("std_msgs/msg/String", String, latched),
-            MILESTONES_TOPIC: ("std_msgs/msg/String", String, latched),
+            TASK_TOPIC: ("std_msgs/msg/String", String, LATCHED_QOS),
+            MILESTONES_TOPIC: ("std_msgs/msg/String", String, LATCHED_QOS),
         }
         for topic, (type_name, cls, qos) in self.topics.items():
             def callback(data, topic=topic, type_name=type_name) -> None:

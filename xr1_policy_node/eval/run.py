@@ -81,27 +81,24 @@ class _Monitor:
     def __init__(self) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import String
         from xr1_msgs.msg import PolicyStatus
 
-        from xr1_msgs_py import CLOCK_QOS, INSTRUCTION_QOS, STATUS_QOS
+        from xr1_msgs_py import CLOCK_QOS, INSTRUCTION_QOS, LATCHED_QOS, STATUS_QOS
 
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node("xr1_eval", context=self.ctx)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.lock = threading.Lock()
         self.task: dict = {}
         self.milestones: dict = {}
         self.clock = 0.0
         self.status = None
         n = self.node
-        n.create_subscription(String, "/sim/task", lambda m: self._set("task", json.loads(m.data)), latched)
+        n.create_subscription(String, "/sim/task", lambda m: self._set("task", json.loads(m.data)), LATCHED_QOS)
         n.create_subscription(String, "/sim/milestones",
-                              lambda m: self._set("milestones", json.loads(m.data)), latched)
+                              lambda m: self._set("milestones", json.loads(m.data)), LATCHED_QOS)
         n.create_subscription(Clock, "/clock",
                               lambda m: self._set("clock", m.clock.sec + m.clock.nanosec * 1e-9), CLOCK_QOS)
         n.create_subscription(PolicyStatus, "/xr1/status", lambda m: self._set("status", m), STATUS_QOS)
