@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from xr1_msgs_py import topics
+
 NODE_NAME = "sim_bridge"
 REPO_ROOT = Path(__file__).resolve().parent.parent
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -76,11 +78,11 @@ class SimConfig:
     left_wrist_camera_topic: str = "camera/left_wrist/image_raw"
     right_wrist_camera_topic: str = "camera/right_wrist/image_raw"
     instruction_topic: str = "instruction"
-    reset_topic: str = "sim/reset"
-    task_topic: str = "sim/task"
-    success_topic: str = "sim/success"
-    milestones_topic: str = "sim/milestones"
-    stats_topic: str = "sim/stats"
+    reset_topic: str = topics.SIM_RESET
+    task_topic: str = topics.SIM_TASK
+    success_topic: str = topics.SIM_SUCCESS
+    milestones_topic: str = topics.SIM_MILESTONES
+    stats_topic: str = topics.SIM_STATS
     action_chunk_topic: str = "xr1/action_chunk"
     robot_description_topic: str = "robot_description"
     odom_topic: str = "odom"

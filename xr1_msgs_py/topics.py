@@ -30,6 +30,13 @@ ROBOT_DESCRIPTION = "robot_description"
 TF = "/tf"  # global, as tf2 has it (frame_prefix tells robots apart)
 TF_STATIC = "/tf_static"
 ODOM = "odom"
+# The sim bridge's own topics (sim_bridge/README.md), relative like the robot's. Not in TYPES:
+# the README's topic table lists the stack's interface; sim_bridge/README.md documents these.
+SIM_RESET = "sim/reset"  # std_msgs/String in: "" or JSON {"seed": int, "target": ...}
+SIM_TASK = "sim/task"  # std_msgs/String, latched: the episode as JSON
+SIM_SUCCESS = "sim/success"  # std_msgs/Bool, latched: the success detector's verdict
+SIM_MILESTONES = "sim/milestones"  # std_msgs/String, latched: milestone JSON
+SIM_STATS = "sim/stats"  # std_msgs/String, 1 Hz: counters and real-time factor
 
 
 def camera_info_topic(image_topic: str) -> str:

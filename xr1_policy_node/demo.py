@@ -96,8 +96,8 @@ class Monitor:
         self.commands = 0
         n = self.node
         n.create_subscription(PolicyStatus, topics.STATUS, self._on_status, qos.STATUS_QOS)
-        n.create_subscription(String, "/sim/task", self._on_task, qos.LATCHED_QOS)
-        n.create_subscription(Bool, "/sim/success", self._on_success, qos.LATCHED_QOS)
+        n.create_subscription(String, "/" + topics.SIM_TASK, self._on_task, qos.LATCHED_QOS)
+        n.create_subscription(Bool, "/" + topics.SIM_SUCCESS, self._on_success, qos.LATCHED_QOS)
         n.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY, self._on_cmd,
                               qos.COMMAND_QOS)
         self.exe = SingleThreadedExecutor(context=self.ctx)

@@ -26,6 +26,7 @@ import numpy as np
 from sim_bridge.commands import TrajectoryPoint
 from sim_bridge.config import SimConfig
 from sim_bridge.robot import CAMERAS
+from xr1_msgs_py import topics
 
 LAYOUT_VERSION = "1"
 GRIPPER_PHASES = ("close", "settle", "open")  # expert phases in which the fingers act
@@ -34,8 +35,8 @@ EXPERT_SOURCE = "scripted_expert"
 CHUNK_TOPIC = "/xr1/action_chunk"
 JOINT_STATES_TOPIC = "/joint_states"
 INSTRUCTION_TOPIC = "/instruction"
-TASK_TOPIC = "/sim/task"
-MILESTONES_TOPIC = "/sim/milestones"
+TASK_TOPIC = "/" + topics.SIM_TASK
+MILESTONES_TOPIC = "/" + topics.SIM_MILESTONES
 CAMERA_TOPICS = {
     "ego": "/camera/ego/image_raw",
     "left_wrist": "/camera/left_wrist/image_raw",

@@ -85,7 +85,7 @@ class _Monitor:
         from std_msgs.msg import String
         from xr1_msgs.msg import PolicyStatus
 
-        from xr1_msgs_py import CLOCK_QOS, INSTRUCTION_QOS, LATCHED_QOS, STATUS_QOS
+        from xr1_msgs_py import CLOCK_QOS, INSTRUCTION_QOS, LATCHED_QOS, STATUS_QOS, topics
 
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
@@ -96,13 +96,13 @@ class _Monitor:
         self.clock = 0.0
         self.status = None
         n = self.node
-        n.create_subscription(String, "/sim/task", lambda m: self._set("task", json.loads(m.data)), LATCHED_QOS)
-        n.create_subscription(String, "/sim/milestones",
+        n.create_subscription(String, "/" + topics.SIM_TASK, lambda m: self._set("task", json.loads(m.data)), LATCHED_QOS)
+        n.create_subscription(String, "/" + topics.SIM_MILESTONES,
                               lambda m: self._set("milestones", json.loads(m.data)), LATCHED_QOS)
         n.create_subscription(Clock, "/clock",
                               lambda m: self._set("clock", m.clock.sec + m.clock.nanosec * 1e-9), CLOCK_QOS)
         n.create_subscription(PolicyStatus, "/xr1/status", lambda m: self._set("status", m), STATUS_QOS)
-        self.pub_reset = n.create_publisher(String, "/sim/reset", 10)
+        self.pub_reset = n.create_publisher(String, "/" + topics.SIM_RESET, 10)
         self.pub_instruction = n.create_publisher(String, "/instruction", INSTRUCTION_QOS)
         self._String = String
         self.exe = SingleThreadedExecutor(context=self.ctx)

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from xr1_msgs_py import topics
+
 ROLES = ("combined", "inference", "executor")
 WORKER_KINDS = ("process", "thread")
 DEGRADE_POLICIES = ("slow", "hold")
@@ -61,7 +63,7 @@ class NodeConfig:
     # Task detector (std_msgs/Bool, latched) that ends an execute_instruction goal with
     # success; the sim bridge publishes it. "" = none: goals run until cancelled, replaced or
     # timed out.
-    success_topic: str = "sim/success"
+    success_topic: str = topics.SIM_SUCCESS
     # Compute everything but publish no command (JointTrajectory / Twist).
     dry_run: bool = False
     # Where inference runs: "process" (own process, images via shared memory) or "thread"
