@@ -156,7 +156,12 @@ def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work:
         except ValueError:
             return float("nan")
 
+    stages = {f"{name}.stage.{k}_p50_ms": 1e3 * v
+              for k, v in zip(s1.latency_stages, s1.latency_stages_p50, strict=True)}
+    stages.update({f"{name}.stage.{k}_p99_ms": 1e3 * v
+                   for k, v in zip(s1.latency_stages, s1.latency_stages_p99, strict=True)})
     return {
+        **stages,
         f"{name}.control_period_p50_ms": 1e3 * f("control_period_p50"),
         f"{name}.control_period_p99_ms": 1e3 * f("control_period_p99"),
         f"{name}.control_period_max_ms": 1e3 * f("control_period_max"),
@@ -202,6 +207,19 @@ def run() -> dict:
               "end_to_end_p99_ms", "inference_p50_ms", "chunks_received"):
         row = "  ".join(f"{c}={out.get(f'{c}.{k}', float('nan'))!s:>8.8}" for c in names)
         print(f"  {k:24s} {row}")
+    print("latency breakdown, ms p50 / p99 (camera stamp -> first command; runtime/stats.py):")
+    from xr1_policy_node.runtime.stats import STAGES
+
+    for stage in (*STAGES, "sum"):
+        cells = []
+        for c in names[1:]:
+            if stage == "sum":
+                p50 = sum(out.get(f"{c}.stage.{s}_p50_ms", np.nan) for s in STAGES)
+                cells.append(f"{c}={p50:6.1f} vs e2e {out.get(f'{c}.end_to_end_p50_ms', np.nan):6.1f}")
+            else:
+                cells.append(f"{c}={out.get(f'{c}.stage.{stage}_p50_ms', np.nan):6.1f} / "
+                             f"{out.get(f'{c}.stage.{stage}_p99_ms', np.nan):6.1f}")
+        print(f"  {stage:12s} " + "  ".join(cells))
     for case in names[1:]:
         print(f"  {case}: p99 period {out[f'{case}.p99_vs_nominal']:.2f}x nominal, "
               f"{out[f'{case}.p99_vs_idle']:.2f}x idle "

@@ -392,7 +392,8 @@ class PolicyNode(LifecycleNode):
                 step_dt=data.step_dt, actions=np.asarray(data.actions), reference_q=ref,
                 prefix_length=data.prefix_length, source=data.source,
                 inference_latency=data.inference_latency,
-                layout_version=data.layout_version), now)
+                # The message carries one stamp, the observation's: end to end starts there.
+                image_stamp=data.stamp, layout_version=data.layout_version), now)
 
     # ------------------------------------------------------------------ outputs
     def _on_control(self) -> None:
@@ -526,6 +527,10 @@ def status_msg(s: StatusSnapshot, stamp) -> PolicyStatus:
             key = f"{name}_latency_{q}"
             setattr(m, key, float(getattr(s, key)))
     m.faults = list(s.faults)
+    stages = list(s.latency_stages)
+    m.latency_stages = stages
+    m.latency_stages_p50 = [float(s.latency_stages[k][0]) for k in stages]
+    m.latency_stages_p99 = [float(s.latency_stages[k][1]) for k in stages]
     return m
 
 
@@ -553,6 +558,8 @@ def diagnostics_msg(s: StatusSnapshot, name: str, stamp, extra: dict | None = No
         for q in ("p50", "p99"):
             values[f"{key}_{q}"] = getattr(s, f"{key}_{q}")
     values["control_period_max"] = s.control_period_max
+    for stage, (p50, p99) in s.latency_stages.items():
+        values[f"latency.{stage}_p50"], values[f"latency.{stage}_p99"] = p50, p99
     values.update(s.counters)
     values.update(extra or {})
     for code in s.faults:

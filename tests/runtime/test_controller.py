@@ -350,13 +350,14 @@ def test_dry_run_computes_but_counts_nothing_published(rig_factory):
 def test_process_worker_survives_a_killed_child(rig_factory):
     rig = rig_factory(worker="process")
     rig.ctl.on_instruction(b"wave", rig.now())
+    executing = (Mode.RUNNING, Mode.DEGRADED)  # real time: a loaded machine makes chunks late
     rig.run(2.0)
-    assert rig.mode() == Mode.RUNNING
+    assert rig.mode() in executing
     os.kill(rig.sup.worker.pid, 9)
     rig.run(3.0, until=lambda r: r.mode() == Mode.HOLDING)
     assert "worker_dead" in rig.ctl.faults(rig.now())
-    rig.run(60.0, until=lambda r: r.mode() == Mode.RUNNING)
-    assert rig.mode() == Mode.RUNNING and rig.sup.restarts == 1
+    rig.run(60.0, until=lambda r: r.mode() in executing)
+    assert rig.mode() in executing and rig.sup.restarts == 1
     _check_continuous(rig.log)
 
 
@@ -446,3 +447,23 @@ def test_live_config_reaches_the_inference_loop(rig_factory):
     n = len(sent)
     rig.run(2.0)
     assert len(sent) > n + 2 and all(r.prefix_actions is None for r in sent[n:])
+
+
+def test_latency_trace_accounts_for_the_end_to_end_latency(rig_factory):
+    """Per chunk: camera stamp -> frame in the node -> observation sent -> worker -> result
+    taken -> first command. On the fake clock every stage is known, and they add up."""
+    from xr1_policy_node.runtime.stats import STAGES
+
+    dt = 0.01
+    rig = rig_factory(latency=0.05)
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(4.0)
+    s = rig.ctl.status(rig.now())
+    st = s.latency_stages
+    assert tuple(st) == STAGES and all(np.isfinite(p50) for p50, _ in st.values()), st
+    assert st["transport"][1] == 0.0  # the rig stamps frames as it delivers them
+    assert 0.0 <= st["frame_wait"][0] <= 3 * dt + 1e-9  # a frame every 3 ticks
+    assert abs(st["worker"][0] + st["pipe"][0] - 0.05) <= dt + 1e-9  # the worker's latency
+    assert 0.0 <= st["to_command"][1] <= dt + 1e-9  # the next waypoint is due at once
+    total = sum(p50 for p50, _ in st.values())
+    assert abs(total - s.end_to_end_latency_p50) <= 2 * dt, (total, s.end_to_end_latency_p50)

@@ -5,7 +5,7 @@ smoother. The message layer converts it (xr1_msgs_py.chunk); the worker echoes i
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -30,6 +30,9 @@ class Chunk:
     positions: np.ndarray | None = None
     base_twist: np.ndarray | None = None
     clamps: int = 0  # safety clamps IK applied to this chunk
+    # Seconds per stage of runtime/stats.py STAGES up to the result (to_command comes later).
+    trace: dict[str, float] = field(default_factory=dict)
+    taken_at: float = math.nan  # node clock: the tick that took the worker's answer
 
     @property
     def horizon(self) -> int:

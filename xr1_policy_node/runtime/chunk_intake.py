@@ -6,6 +6,8 @@ of another action layout or computed before the current instruction are dropped.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from xr1_policy_node.runtime.chunk import Chunk
 from xr1_policy_node.runtime.inference_loop import Taken
 from xr1_policy_node.runtime.jobs import JobResult, SolveRequest
@@ -43,19 +45,23 @@ class ChunkIntake:
     def due(self) -> bool:
         return self._pending is not None and self.requests.can_submit()
 
-    def request(self, warm_q) -> bool:
+    def request(self, warm_q, now: float) -> bool:
         ch, self._pending = self._pending, None
         req = SolveRequest(self.requests.new_id(), ch.episode_id, ch.stamp, ch.actions,
                            ch.reference_q, warm_q)
-        return self.requests.submit(req, ch.episode_id, ch.image_stamp, chunk=ch)
+        return self.requests.submit(req, ch.episode_id, ch.image_stamp, now, chunk=ch)
 
-    def take(self, res: JobResult | None) -> Taken:
+    def take(self, res: JobResult | None, now: float) -> Taken:
         done = self.requests.answer(res)
         if done is None:
             return Taken()
         if res.error:
             return Taken(error=res.error, detail=res.detail)
-        return Taken(chunk=done.chunk.with_plan(res.positions, res.base_twist, res.clamps))
+        worker = res.timings.get("ik", 0.0)
+        planned = replace(done.chunk.with_plan(res.positions, res.base_twist, res.clamps),
+                          trace={"worker": worker, "pipe": now - done.sent_at - worker},
+                          taken_at=now)
+        return Taken(chunk=planned)
 
     def forget(self) -> None:
         """A new instruction, a clock jump: the waiting chunk is void."""

@@ -29,7 +29,7 @@ from xr1_policy_node.runtime.motion import MotionStage
 from xr1_policy_node.runtime.observation import CAMERA_KEYS, FreshnessLimits, ObservationBuffer
 from xr1_policy_node.runtime.requests import RequestTracker
 from xr1_policy_node.runtime.scheduler import ChunkScheduler
-from xr1_policy_node.runtime.stats import LatencyWindow
+from xr1_policy_node.runtime.stats import LatencyTrace, LatencyWindow
 from xr1_policy_node.runtime.supervisor import WorkerSupervisor
 
 TIME_JUMP_S = 0.5  # the clock going back by more than this = a restarted simulator
@@ -84,7 +84,8 @@ class Controller:
         self.lat_e2e = LatencyWindow(w)
         self.period = LatencyWindow(max(w, 1000))
         self._last_tick_wall: float | None = None
-        self._e2e_from: float | None = None
+        self.trace = LatencyTrace(w)  # where the end-to-end latency goes, stage by stage
+        self._awaiting_command: Chunk | None = None  # accepted, not yet commanded
         self.commands_published = 0
         self.last_command: Command | None = None
 
@@ -243,9 +244,11 @@ class Controller:
         wp = self.scheduler.next_waypoint()
         if wp is not None:
             self.motion.set_waypoint(wp)
-            if self._e2e_from is not None:
-                self.lat_e2e.add(self._last_now - self._e2e_from)
-                self._e2e_from = None
+            first = self._awaiting_command
+            if first is not None:  # the first command that uses this chunk
+                self.lat_e2e.add(self._last_now - first.image_stamp)
+                self.trace.add("to_command", self._last_now - first.taken_at)
+                self._awaiting_command = None
         elif self.scheduler.frozen() and not was_frozen:
             self.motion.set_waypoint(self.scheduler.stop_waypoint())
         if self.scheduler.remaining() == 0:
@@ -264,17 +267,17 @@ class Controller:
         warm_q = self.motion.warm_q() if self.drives else None
         if self.intake is not None:
             if self.intake.due():
-                self.intake.request(warm_q)
+                self.intake.request(warm_q, now)
             return
         if not self.loop.due(self.scheduler):
             return
         snap = self.buffer.snapshot(now)
         if snap is not None:
             self.loop.request(snap, self.scheduler, self.episode_id, self.instruction,
-                              snap.q if warm_q is None else warm_q)
+                              snap.q if warm_q is None else warm_q, now)
 
     def _take(self, res, now: float) -> None:
-        taken: Taken = (self.intake.take(res) if self.intake is not None
+        taken: Taken = (self.intake.take(res, now) if self.intake is not None
                         else self.loop.take(res, now, self.episode_id))
         if taken.error:
             self.book.latch(taken.error, taken.detail)
@@ -294,13 +297,15 @@ class Controller:
             return
         if self.scheduler.accept(chunk, now):
             self.motion.count_clamps(chunk.clamps)
-            self._e2e_from = chunk.image_stamp
+            for stage, seconds in chunk.trace.items():
+                self.trace.add(stage, seconds)
+            self._awaiting_command = chunk
             if self.loop is not None:
                 self.published_chunks.append(chunk)
 
     def _drop_chunk(self) -> None:
         self.scheduler.drop()
-        self._e2e_from = None
+        self._awaiting_command = None
 
     def _time_jump(self, now: float) -> None:
         old = self._last_now
@@ -367,6 +372,6 @@ class Controller:
             control_period_max=self.period.percentile(100),
             obs_to_chunk_p50=obs_chunk.percentile(50), obs_to_chunk_p99=obs_chunk.percentile(99),
             worker_state=self.worker.state, worker_restarts=self.worker.restarts,
-            fault_details=self.book.details(),
+            fault_details=self.book.details(), latency_stages=self.trace.percentiles(),
             counters={**self.motion.counters(),
                       **{f"rejected.{k}": v for k, v in self.buffer.rejected_by_code.items()}})

@@ -56,7 +56,7 @@ class InferenceLoop:
                 or scheduler.remaining() < self.cfg.trigger_remaining)
 
     def request(self, snap: Snapshot, scheduler: ChunkScheduler, episode_id: int,
-                instruction: str, warm_q) -> bool:
+                instruction: str, warm_q, now: float) -> bool:
         """Send the request for `snap`; freezes the chunk clock at the end of its prefix."""
         chunk = scheduler.chunk
         prefix = prefix_ref = freeze = None
@@ -65,7 +65,9 @@ class InferenceLoop:
             prefix, prefix_ref, _, freeze = scheduler.committed(snap.stamp, steps)
         req = InferRequest(self.requests.new_id(), episode_id, snap.stamp, snap.q, snap.images,
                            instruction, warm_q, prefix, prefix_ref, solve_ik=self.solve_ik)
-        if not self.requests.submit(req, episode_id, min(snap.image_stamps.values())):
+        oldest = min(snap.image_stamps, key=snap.image_stamps.get)
+        if not self.requests.submit(req, episode_id, snap.image_stamps[oldest], now,
+                                    image_received=snap.image_received[oldest]):
             return False
         if freeze is not None:
             scheduler.freeze(freeze)
@@ -91,7 +93,8 @@ class InferenceLoop:
         chunk = Chunk(chunk_id=self._seq, episode_id=done.episode_id, stamp=res.stamp,
                       step_dt=self.cfg.step_dt, actions=res.actions, reference_q=res.reference_q,
                       prefix_length=res.prefix_length, source=self.requests.worker.source,
-                      inference_latency=latency, image_stamp=done.image_stamp)
+                      inference_latency=latency, image_stamp=done.image_stamp,
+                      trace=request_trace(done, res, now), taken_at=now)
         if res.positions is not None:
             chunk = chunk.with_plan(res.positions, res.base_twist, res.clamps)
         return Taken(chunk=chunk)
@@ -114,3 +117,14 @@ class InferenceLoop:
             self.scale = max(self.cfg.min_chunk_clock_scale, budget / est)
         else:
             self.scale = 1.0  # "hold": stop-and-go at the end of each committed prefix
+
+
+WORKER_TIMINGS = ("preprocess", "inference", "ik")
+
+
+def request_trace(done, res: JobResult, now: float) -> dict[str, float]:
+    """The stages up to the result (runtime/stats.py STAGES) of the request `done` answered."""
+    worker = sum(res.timings.get(k, 0.0) for k in WORKER_TIMINGS)
+    return {"transport": done.image_received - done.image_stamp,
+            "frame_wait": done.sent_at - done.image_received,
+            "worker": worker, "pipe": now - done.sent_at - worker}

@@ -51,3 +51,5 @@ class StatusSnapshot:
     fault_details: dict[str, str] = field(default_factory=dict)
     # Counts since start for /diagnostics: smoother errors and underruns, rejected inputs by code.
     counters: dict[str, int] = field(default_factory=dict)
+    # Stage of runtime/stats.py STAGES -> (p50, p99) seconds: where end-to-end latency goes.
+    latency_stages: dict[str, tuple[float, float]] = field(default_factory=dict)

@@ -37,6 +37,7 @@ class Snapshot:
     q: np.ndarray  # joint positions in robot joint order (n,)
     stamp: float  # joint state stamp [s]: the observation's time
     image_stamps: dict[str, float]
+    image_received: dict[str, float]  # when each image reached the node [s, node clock]
 
 
 @dataclass
@@ -150,7 +151,8 @@ class ObservationBuffer:
             return None
         return Snapshot(images={k: self._images[k].value for k in self._keys},
                         q=state.value.copy(), stamp=state.stamp,
-                        image_stamps={k: self._images[k].stamp for k in self._keys})
+                        image_stamps={k: self._images[k].stamp for k in self._keys},
+                        image_received={k: self._images[k].received for k in self._keys})
 
     def clear(self) -> None:
         """Forget everything (e.g. after the clock jumped back: a restarted simulator)."""

@@ -16,6 +16,8 @@ class InFlight(NamedTuple):
     episode_id: int
     image_stamp: float  # oldest image of the observation (nan for a solve request)
     chunk: object = None  # what the answer completes (a Chunk for a solve request)
+    sent_at: float = float("nan")  # node clock
+    image_received: float = float("nan")  # when the oldest image reached the node
 
 
 class RequestTracker:
@@ -33,10 +35,12 @@ class RequestTracker:
         self._follow_worker()
         return self.in_flight is None and self.worker.can_submit()
 
-    def submit(self, request, episode_id: int, image_stamp: float, chunk=None) -> bool:
+    def submit(self, request, episode_id: int, image_stamp: float, now: float, chunk=None,
+               image_received: float = float("nan")) -> bool:
         if not self.worker.submit(request):
             return False
-        self.in_flight = InFlight(request.request_id, episode_id, image_stamp, chunk)
+        self.in_flight = InFlight(request.request_id, episode_id, image_stamp, chunk, now,
+                                  image_received)
         return True
 
     def answer(self, res: JobResult | None) -> InFlight | None:

@@ -31,3 +31,28 @@ class LatencyWindow:
             return float("nan")
         tail = list(self._samples)[-n:]
         return max(tail)
+
+
+# Where a chunk's time goes, from the oldest camera frame of its observation to the first
+# command that uses it (their sum is the end-to-end latency):
+STAGES = (
+    "transport",  # camera stamp -> the frame reached the node (render, DDS)
+    "frame_wait",  # reached the node -> the observation was formed and sent (trigger wait)
+    "worker",  # preprocess + inference + IK inside the worker
+    "pipe",  # sent -> result taken, less the worker's time (IPC, the poll at the next tick)
+    "to_command",  # result taken -> the first command moving toward one of its actions
+)
+
+
+class LatencyTrace:
+    """One LatencyWindow per stage of STAGES."""
+
+    def __init__(self, size: int) -> None:
+        self._windows = {stage: LatencyWindow(size) for stage in STAGES}
+
+    def add(self, stage: str, seconds: float) -> None:
+        self._windows[stage].add(seconds)
+
+    def percentiles(self) -> dict[str, tuple[float, float]]:
+        """stage -> (p50, p99) in seconds, NaN before the first sample."""
+        return {s: (w.percentile(50), w.percentile(99)) for s, w in self._windows.items()}

@@ -34,5 +34,13 @@ float64 inference_latency_p99
 float64 end_to_end_latency_p50   # observation stamp to first command using it
 float64 end_to_end_latency_p99
 
+# Where the end-to-end latency goes, per stage of a chunk (seconds, NaN before the first):
+# transport (camera stamp -> frame in the node), frame_wait (-> observation formed and sent),
+# worker (preprocess + inference + IK), pipe (IPC and the poll at the next tick),
+# to_command (result taken -> first command using it). Parallel arrays.
+string[] latency_stages
+float64[] latency_stages_p50
+float64[] latency_stages_p99
+
 # Active faults, machine-readable codes such as "stale:/camera/ego/image_raw", "model_nan".
 string[] faults
