@@ -36,22 +36,34 @@ def euler_integrate(
     dt: float,
     fixed: torch.Tensor | None = None,  # (B, P, D) clean prefix actions, held through integration
     on_step: Callable[[int], None] | None = None,
+    fixed_len: torch.Tensor | None = None,  # (B,) per-sample prefix lengths <= P; None: all P
 ) -> torch.Tensor:
     """Integrate x from tau = 0 with `num_steps` Euler steps of `dt` (tau = i * dt at step i).
 
     The first P actions are the clean prefix: they start as `fixed`, the field gives them zero
     velocity (the release's convention), and they are put back after each step anyway, so they
-    leave the integrator exactly as they came in whatever the field does.
+    leave the integrator exactly as they came in whatever the field does. With `fixed_len`
+    (a batch of different prefix lengths, `fixed` padded to the longest) sample b holds only its
+    first fixed_len[b] actions; the rest of its first P rows integrate like any other action.
     """
     x = x0.clone()
     p = 0 if fixed is None else fixed.shape[1]
+    held = None if fixed_len is None or not p else (
+        torch.arange(p, device=x.device)[None] < fixed_len.to(x.device)[:, None])[..., None]
+
+    def hold(x: torch.Tensor) -> None:
+        if held is None:
+            x[:, :p] = fixed
+        else:
+            x[:, :p] = torch.where(held, fixed, x[:, :p])
+
     if p:
-        x[:, :p] = fixed
+        hold(x)
     for i in range(num_steps):
         tau = torch.full((x.shape[0],), i * dt, dtype=torch.float32, device=x.device)
         x = x + dt * field(x, tau, i)
         if p:
-            x[:, :p] = fixed
+            hold(x)
         if on_step is not None:
             on_step(i)
     return x

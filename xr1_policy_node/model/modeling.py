@@ -143,7 +143,7 @@ class XR1Model(nn.Module):
         length and batch size; pad prompts to a fixed length to keep it at one)."""
         self._step = torch.compile(self.action_expert.step, **options)
 
-    def _fast_field(self, prefix: Prefix, state: torch.Tensor, horizon: int, plen: int,
+    def _fast_field(self, prefix: Prefix, state: torch.Tensor, horizon: int, plen: torch.Tensor | int,
                     num_steps: int, dt: float):
         ex = self.action_expert
         inp = ex.prepare(state.to(self.dtype), horizon, prefix.kv, prefix.start_pos, prefix.ctx_mask, plen)
@@ -171,8 +171,15 @@ class XR1Model(nn.Module):
         on_event: Callable[[str], None] | None = None,
         prefix: Prefix | None = None,
         fast: bool = True,  # positions, mask, sink/state tokens and the 5 modulations once
+        prefix_len: torch.Tensor | None = None,  # (B,) per-sample lengths <= P (P: the longest)
     ) -> tuple[torch.Tensor, Prefix]:
-        """Flow-matching actions (normalised, float32) from N(0, I) noise, and the prefix used."""
+        """Flow-matching actions (normalised, float32) from N(0, I) noise, and the prefix used.
+
+        `fixed` holds the same P actions for every sample unless `prefix_len` gives each its own
+        length (rows past it are padding, never read): the DiT already takes a per-sample prefix
+        length (positions, the zero velocity of the clean prefix), the integrator holds each
+        sample's own rows.
+        """
         num_steps = self.cfg.num_steps if num_steps is None else num_steps
         dt = self.cfg.step_dt if dt is None else dt
         note = on_event or (lambda _name: None)
@@ -181,6 +188,10 @@ class XR1Model(nn.Module):
         note("vlm_prefix")
 
         plen = 0 if fixed is None else fixed.shape[1]
+        if fixed is not None and prefix_len is not None:
+            if prefix_len.shape != (noise.shape[0],) or int(prefix_len.max()) > plen or int(prefix_len.min()) < 0:
+                raise ValueError(f"prefix_len {prefix_len.tolist()} must be (B,) lengths in [0, {plen}]")
+            plen = prefix_len.to(noise.device)
         if recompute_prefix or not fast or self.cfg.legacy_dit:  # eager: a full DiT pass a step
             def field(x: torch.Tensor, tau: torch.Tensor, step: int) -> torch.Tensor:
                 p = self.encode_prefix(inputs, state) if recompute_prefix else prefix
@@ -190,5 +201,6 @@ class XR1Model(nn.Module):
 
         fixed32 = None if fixed is None else fixed.float()
         out = euler_integrate(field, noise.float(), num_steps, dt, fixed32,
-                              on_step=lambda i: note(f"euler_step_{i}"))
+                              on_step=lambda i: note(f"euler_step_{i}"),
+                              fixed_len=plen if isinstance(plen, torch.Tensor) else None)
         return out, prefix
