@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -24,6 +23,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from xr1_policy_node.harness import Child
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -81,20 +82,12 @@ class _Probe:
         self.ctx.try_shutdown()
 
 
-def _start(args: list[str], log: Path) -> subprocess.Popen:
-    f = open(log, "w")  # noqa: SIM115 - closed with the process
-    return subprocess.Popen(args, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+def _start(args: list[str], log: Path) -> Child:
+    return Child(log.stem, args, log.parent)
 
 
-def _stop(p: subprocess.Popen) -> None:
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-        try:
-            p.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+def _stop(p: Child) -> None:
+    p.stop()
 
 
 def _wait(pred, timeout: float) -> bool:

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import subprocess
 import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
+
+from xr1_policy_node.harness import Children
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -31,14 +31,11 @@ def run(n: int = 20, speed: float = 2.0) -> dict:
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     work = Path(tempfile.mkdtemp(prefix="xr1_expert_eval_"))
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    logs = [open(work / f"{k}.log", "w") for k in ("bridge", "node")]  # noqa: SIM115
-    bridge = subprocess.Popen([PY, "-m", "sim_bridge", "--config", "config/sim.yaml", "--speed",
-                               str(speed), "--ros-args", "-p", "expert_enabled:=true"], cwd=ROOT,
-                              stdout=logs[0], stderr=subprocess.STDOUT, env=env)
-    node = subprocess.Popen([PY, "-m", "xr1_policy_node", "--config", "config/node.yaml",
-                             "--role", "executor"], cwd=ROOT, stdout=logs[1],
-                            stderr=subprocess.STDOUT, env=env)
+    procs = Children(work)
+    procs.start("bridge", [PY, "-m", "sim_bridge", "--config", "config/sim.yaml", "--speed",
+                           str(speed), "--ros-args", "-p", "expert_enabled:=true"])
+    procs.start("node", [PY, "-m", "xr1_policy_node", "--config", "config/node.yaml",
+                         "--role", "executor"])
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     nd = rclpy.create_node("xr1_expert_eval", context=ctx)
@@ -75,12 +72,7 @@ def run(n: int = 20, speed: float = 2.0) -> dict:
                   f"({durations[-1]:.1f} s wall)", flush=True)
     finally:
         s = state["status"]
-        for p in (node, bridge):
-            p.send_signal(signal.SIGINT)
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        procs.stop_all()
         nd.destroy_node()
         ctx.try_shutdown()
     out = {"episodes": n, "successes": sum(results), "success_rate": sum(results) / max(n, 1),

@@ -15,15 +15,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
-import signal
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
+
+from xr1_policy_node.harness import Child, exit_on_signals
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -54,25 +54,10 @@ def make_tiny_checkpoint(out: str, robot_yaml: str | None = None, seed: int = 0)
     return out
 
 
-def _start(name: str, args: list[str], log_dir: Path) -> tuple[subprocess.Popen, Path]:
-    log = log_dir / f"{name}.log"
-    print(f"[demo] start {name}: {shlex.join(args)}  (log: {log})", flush=True)
-    f = open(log, "w")  # noqa: SIM115 - lives as long as the process
-    p = subprocess.Popen(args, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT,
-                         env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    return p, log
-
-
-def _stop(name: str, p: subprocess.Popen) -> int:
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-        try:
-            p.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            print(f"[demo] {name} did not stop on SIGINT; killing", flush=True)
-            p.kill()
-            p.wait(timeout=10)
-    return p.returncode
+def _start(name: str, args: list[str], log_dir: Path) -> Child:
+    child = Child(name, args, log_dir)
+    print(f"[demo] start {name}: {shlex.join(args)}  (log: {child.log_path})", flush=True)
+    return child
 
 
 class Monitor:
@@ -164,9 +149,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[demo] serving the committed {ckpt}", flush=True)
     sim_cfg, node_cfg = args.sim_config or sim_cfg, args.node_config or node_cfg
     monitor = Monitor()
-    bridge, bridge_log = _start("sim_bridge", [PY, "-m", "sim_bridge", "--config", sim_cfg,
+    exit_on_signals()  # SIGTERM stops the bridge and the node too, as Ctrl-C does
+    bridge = _start("sim_bridge", [PY, "-m", "sim_bridge", "--config", sim_cfg,
                                                "--seed", str(args.seed)], work)
-    node, node_log = _start("xr1_policy_node", [PY, "-m", "xr1_policy_node", "--config",
+    node = _start("xr1_policy_node", [PY, "-m", "xr1_policy_node", "--config",
                                                 node_cfg, "--checkpoint", ckpt,
                                                 *args.node_arg], work)
     rc = 0
@@ -174,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         deadline = time.monotonic() + 120
         # The task (latched /sim/task) names the instruction; the node must be up to take it.
         while not monitor.task or monitor.status is None or monitor.status.mode_name == "":
-            if time.monotonic() > deadline or bridge.poll() is not None or node.poll() is not None:
+            if time.monotonic() > deadline or not bridge.alive() or not node.alive():
                 raise RuntimeError("bridge or node did not come up; see the logs")
             time.sleep(0.2)
         instruction = args.instruction or monitor.task.get(
@@ -186,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.monotonic()
         last = 0.0
         while time.monotonic() - t0 < args.duration:
-            if bridge.poll() is not None or node.poll() is not None:
+            if not bridge.alive() or not node.alive():
                 raise RuntimeError("a process exited early; see the logs")
             if time.monotonic() - last > 5 and monitor.status is not None:
                 s = monitor.status
@@ -213,10 +199,9 @@ def main(argv: list[str] | None = None) -> int:
             "inference_latency_p50_s": s.inference_latency_p50 if s else None,
             "end_to_end_latency_p50_s": s.end_to_end_latency_p50 if s else None,
             "task_success": monitor.success,
-            "logs": [str(bridge_log), str(node_log)],
+            "logs": [str(bridge.log_path), str(node.log_path)],
         }
-        node_rc = _stop("xr1_policy_node", node)
-        bridge_rc = _stop("sim_bridge", bridge)
+        node_rc, bridge_rc = node.stop(), bridge.stop()
         monitor.close()
         summary.update(node_exit=node_rc, bridge_exit=bridge_rc)
         print("[demo] summary: " + json.dumps(summary, indent=1), flush=True)

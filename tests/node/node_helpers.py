@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -14,36 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
+from xr1_policy_node.harness import Child
+
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
 
 
-class Proc:
-    """A subprocess with output to a log file; stopped with SIGINT (then killed)."""
-
-    def __init__(self, name: str, args: list[str], log_dir: Path) -> None:
-        self.name = name
-        self.log_path = log_dir / f"{name}.log"
-        self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
-        self.p = subprocess.Popen(args, cwd=ROOT, stdout=self._log, stderr=subprocess.STDOUT,
-                                  env={**os.environ, "PYTHONUNBUFFERED": "1"})
-
-    def log(self) -> str:
-        return self.log_path.read_text(errors="replace")
-
-    def alive(self) -> bool:
-        return self.p.poll() is None
-
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
-        if self.p.poll() is None:
-            self.p.send_signal(sig)
-            try:
-                self.p.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait(timeout=10)
-        self._log.close()
-        return self.p.returncode
+# A subprocess with output to a log file; stopped with SIGINT (then killed); stopped with us.
+Proc = Child
 
 
 def bridge_args(*extra: str) -> list[str]:

@@ -20,7 +20,11 @@ def _seeds(text: str) -> tuple[int, ...]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from xr1_policy_node.harness import exit_on_signals
+
     from .run import EvalOptions, evaluate, table, write_outputs
+
+    exit_on_signals()  # SIGTERM stops the bridge and node too, as Ctrl-C does
 
     p = argparse.ArgumentParser(prog="python -m xr1_policy_node.eval", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)

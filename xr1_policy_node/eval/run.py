@@ -9,14 +9,13 @@ Latencies come from the node's `/xr1/status` (inference p50/p99, observation-to-
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
 import sys
 import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+
+from xr1_policy_node.harness import Children
 
 ROOT = Path(__file__).resolve().parents[2]
 MILESTONES = ("reached", "grasped", "lifted", "placed")
@@ -46,33 +45,6 @@ class EpisodeOutcome:
     milestones: dict[str, bool]
     sim_time: float  # s from reset to success (or to the time limit)
     status: dict[str, float] = field(default_factory=dict)  # node latencies at episode end
-
-
-class _Proc:
-    def __init__(self, name: str, args: list[str], log_dir: Path, env: dict[str, str]) -> None:
-        self.name = name
-        self.log = log_dir / f"{name}.log"
-        self._f = open(self.log, "w")  # noqa: SIM115 - open as long as the process runs
-        self.p = subprocess.Popen(args, cwd=ROOT, stdout=self._f, stderr=subprocess.STDOUT, env=env)
-
-    def alive(self) -> bool:
-        return self.p.poll() is None
-
-    def tail(self, n: int = 3000) -> str:
-        try:
-            return self.log.read_text()[-n:]
-        except OSError:
-            return ""
-
-    def stop(self) -> None:
-        if self.p.poll() is None:
-            self.p.send_signal(signal.SIGINT)
-            try:
-                self.p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait(timeout=10)
-        self._f.close()
 
 
 class _Monitor:
@@ -140,12 +112,10 @@ class _Monitor:
         self.thread.join(timeout=2)
 
 
-def _wait(pred, timeout_s: float, what: str, procs: list[_Proc]) -> None:
+def _wait(pred, timeout_s: float, what: str, procs: Children) -> None:
     deadline = time.monotonic() + timeout_s
     while not pred():
-        for p in procs:
-            if not p.alive():
-                raise RuntimeError(f"{p.name} exited while waiting for {what}:\n{p.tail()}")
+        procs.check_alive(what)
         if time.monotonic() > deadline:
             raise TimeoutError(f"timed out after {timeout_s:.0f} s waiting for {what}")
         time.sleep(0.05)
@@ -163,15 +133,13 @@ def _status_dict(s) -> dict[str, float]:
 def evaluate(opt: EvalOptions, progress: bool = True) -> list[EpisodeOutcome]:
     log_dir = ROOT / opt.log_dir
     log_dir.mkdir(parents=True, exist_ok=True)
-    env = {**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": str(opt.torch_threads)}
     py = sys.executable
     phrasings = ["--ros-args", "-p", f"phrasings:={opt.phrasings}"] if opt.phrasings else []
-    bridge = _Proc("bridge", [py, "-m", "sim_bridge", "--config", opt.sim_config,
-                              "--seed", str(opt.seeds[0]), "--speed", str(opt.speed), *phrasings],
-                   log_dir, env)
-    node = _Proc("node", [py, "-m", "xr1_policy_node", "--config", opt.node_config,
-                          "--checkpoint", str(opt.checkpoint)], log_dir, env)
-    procs = [bridge, node]
+    procs = Children(log_dir, env={"OMP_NUM_THREADS": str(opt.torch_threads)})
+    procs.start("bridge", [py, "-m", "sim_bridge", "--config", opt.sim_config,
+                           "--seed", str(opt.seeds[0]), "--speed", str(opt.speed), *phrasings])
+    procs.start("node", [py, "-m", "xr1_policy_node", "--config", opt.node_config,
+                         "--checkpoint", str(opt.checkpoint)])
     mon = _Monitor()
     outcomes: list[EpisodeOutcome] = []
     try:
@@ -188,12 +156,11 @@ def evaluate(opt: EvalOptions, progress: bool = True) -> list[EpisodeOutcome]:
                       flush=True)
     finally:
         mon.close()
-        for p in reversed(procs):
-            p.stop()
+        procs.stop_all()
     return outcomes
 
 
-def _episode(mon: _Monitor, seed: int, opt: EvalOptions, procs: list[_Proc]) -> EpisodeOutcome:
+def _episode(mon: _Monitor, seed: int, opt: EvalOptions, procs: Children) -> EpisodeOutcome:
     before = mon.get("task").get("episode_id", -1)
     mon.reset(seed)
     _wait(lambda: mon.get("task").get("episode_id", -1) != before, 30.0, f"reset to seed {seed}", procs)
@@ -215,9 +182,7 @@ def _episode(mon: _Monitor, seed: int, opt: EvalOptions, procs: list[_Proc]) -> 
             break
         if now >= opt.episode_s:
             break
-        for p in procs:
-            if not p.alive():
-                raise RuntimeError(f"{p.name} exited during seed {seed}:\n{p.tail()}")
+        procs.check_alive(f"the end of seed {seed}")
         if time.monotonic() - start_wall > 4 * opt.episode_s / max(opt.speed, 0.05) + 60:
             raise TimeoutError(f"seed {seed}: the sim clock stalled at {now:.1f} s")
         time.sleep(0.05)
