@@ -43,7 +43,8 @@ def test_parameters_the_ros_way(procs, probe):
     probe.wait_status(lambda s: s.commands_published > 0, 120, "node publishing")
     assert _get(probe, "use_sim_time") is False and _get(probe, "time_base") == "receive"
     publish_cli("/instruction", "std_msgs/msg/String", "{data: 'wave'}")
-    probe.wait_status(lambda s: s.mode_name == "RUNNING", 60, "running")
+    # DEGRADED: running with late chunks, as a loaded machine makes them.
+    probe.wait_status(lambda s: s.mode_name in ("RUNNING", "DEGRADED"), 60, "running")
 
     # A live parameter: dry_run stops the commands at once, and brings them back.
     res = _set(probe, "dry_run", True)

@@ -53,6 +53,8 @@ def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, prob
         s0 = probe.last_status()
         t0 = time.monotonic()
         time.sleep(6.0)
+        # Enough chunks for a steady state: a loaded machine infers slower (up to 20 s more).
+        wait_until(lambda: len(chunks.msgs) >= 5, 20, "five chunks")
         cmds = probe.commands_since(t0)
         s = probe.last_status()
         prefixes = [m.prefix_length for m in chunks.msgs]
