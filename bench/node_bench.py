@@ -2,7 +2,9 @@
 
 Runs the sim bridge and the policy node (tiny random checkpoint) as real processes, five
 ways, side by side: the node idle (no inference); running with the inference worker in its
-own process (the default: control thread SCHED_FIFO); the same at normal priority
+own process (the default: control thread SCHED_FIFO); the same with the whole joint plan
+solved before the worker answers (plan_ahead_steps 0: IK on the latency path); the same at
+normal priority
 (control_priority 0); at normal priority with the worker niced instead (worker_nice 10); and
 with the worker as a thread of the node (GIL shared with the control loop). The node's
 latency window is sized to the measuring window, so its p99 is over every period of it (2000
@@ -102,6 +104,7 @@ def _wait(pred, timeout: float) -> bool:
 CASES = (  # name, instruction sent, node params
     ("idle", False, ()),
     ("process_worker", True, ()),
+    ("process_whole_plan", True, ("plan_ahead_steps=0",)),  # IK of the whole chunk first
     ("process_normal_prio", True, ("control_priority=0",)),
     ("process_niced_worker", True, ("control_priority=0", "worker_nice=10")),
     ("thread_worker", True, ("worker=thread",)),

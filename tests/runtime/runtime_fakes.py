@@ -43,9 +43,13 @@ class InlineWorker:
     def poll(self) -> JobResult | None:
         if self._job is None or self.busy_for() < self._latency - 1e-9:
             return None
-        req, _ = self._job
-        self._job = None
-        return self._runner.infer(req) if isinstance(req, InferRequest) else self._runner.solve(req)
+        req, started = self._job
+        if req is None:  # the rest of a plan, one poll after its first part
+            self._job = None
+            return self._runner.finish()
+        res = self._runner.infer(req) if isinstance(req, InferRequest) else self._runner.solve(req)
+        self._job = None if res.complete else (None, started)
+        return res
 
     def close(self, timeout: float = 0.0) -> None:
         self._job = None

@@ -467,3 +467,38 @@ def test_latency_trace_accounts_for_the_end_to_end_latency(rig_factory):
     assert 0.0 <= st["to_command"][1] <= dt + 1e-9  # the next waypoint is due at once
     total = sum(p50 for p50, _ in st.values())
     assert abs(total - s.end_to_end_latency_p50) <= 2 * dt, (total, s.end_to_end_latency_p50)
+
+
+def test_joint_plans_answer_early_and_complete_after(rig_factory):
+    """plan_ahead_steps: once a latency estimate exists, the worker answers with the steps due
+    within it (+ plan_ahead_steps) and sends the rest after; every accepted chunk ends up with
+    its whole plan, and the motion stays continuous."""
+    rig = rig_factory(plan_ahead_steps=3)
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(1.0)
+    sent = rig.sup.worker.submitted
+    assert sent[0].plan_first == 0  # no estimate yet: the whole plan first
+    rig.run(3.0)
+    firsts = [r.plan_first for r in sent[1:]]
+    assert firsts and all(0 < k < 30 for k in firsts), firsts
+    ch = rig.ctl.scheduler.chunk
+    assert ch.planned_steps == ch.horizon == 30
+    assert rig.mode() == Mode.RUNNING
+    _check_continuous(rig.log)
+
+
+def test_job_runner_plan_in_two_parts_equals_the_whole_plan():
+    from xr1_policy_node.runtime.jobs import InferRequest, JobRunner
+
+    runner = JobRunner(PolicySpec(robot_description=str(ROBOT_YAML), scripted="still"))
+    q = DESC.home.copy()
+    req = InferRequest(1, 1, 0.0, q, {k: IMG for k in CAMERA_KEYS}, "wave", q)
+    whole = runner.infer(req)
+    assert whole.complete and runner.finish() is None
+    first = runner.infer(InferRequest(2, 1, 0.0, q, {k: IMG for k in CAMERA_KEYS}, "wave", q,
+                                      plan_first=7))
+    rest = runner.finish()
+    assert not first.complete and len(first.positions) == 7
+    assert rest.complete and rest.first_row == 7 and rest.request_id == 2
+    assert np.allclose(np.concatenate([first.positions, rest.positions]), whole.positions)
+    assert runner.finish() is None

@@ -130,3 +130,20 @@ def test_final_waypoint_comes_to_rest():
         if (w := s2.next_waypoint()) is not None:
             wps.append(w)
     assert wps[-1].final and np.all(wps[-1].velocity == 0)
+
+
+def test_a_partial_plan_runs_to_its_last_step_then_resumes_when_the_rest_arrives():
+    full = _chunk(0.0)
+    part = Chunk(**{**full.__dict__, "positions": full.positions[:8]})
+    s = ChunkScheduler()
+    s.tick(0.0)
+    assert s.accept(part, 0.0)
+    idx = _run(s, 0.0, 0.5)  # 15 steps due, 8 planned
+    assert max(idx) == 7
+    stop = s.stop_waypoint()
+    assert stop.index == 7 and np.all(stop.velocity == 0)
+    assert not s.complete_plan(99, full.positions[8:], 0)  # another chunk's rest: ignored
+    assert s.complete_plan(1, full.positions[8:], 2)
+    assert s.chunk.planned_steps == 30 and s.chunk.clamps == 2
+    idx = _run(s, 0.5, 0.6)
+    assert idx and idx[0] == 15 and np.allclose(s.chunk.positions, full.positions)

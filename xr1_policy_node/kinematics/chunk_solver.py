@@ -78,49 +78,23 @@ class ChunkSolver:
         """Joint waypoints for every chunk step. Never raises for bad actions or a bad
         reference state (the chunk holds warm_q with `fault` saying why); raises
         JointStateError only when warm_q itself is unusable (there is nothing to hold)."""
+        plan = self.start(actions, reference_q, warm_q)
+        if isinstance(plan, JointChunk):
+            return plan
+        plan.advance(plan.horizon)
+        return plan.result()
+
+    def start(self, actions: np.ndarray, reference_q: JointInput,
+              warm_q: JointInput) -> ChunkPlan | JointChunk:
+        """Decode and clamp the whole chunk, solve no step yet: a ChunkPlan that solves its
+        steps in order as asked (the first ones can leave before the rest are solved), or the
+        holding JointChunk with `fault` when the chunk is unusable."""
         warm = joint_vector(self.desc, warm_q)
         try:
             targets = self.codec.decode(actions, reference_q)
         except (ActionShapeError, JointStateError) as exc:
             return self._hold(warm, actions, str(exc))
-        H = targets.horizon
-        counter = ClampCounter()
-        ee = {a: self.limiter.clamp(a, T, targets.reference_ee[a], counter)
-              for a, T in targets.ee.items()}
-        positions = np.empty((H, self.desc.n))
-        conv = {a: np.zeros(H, dtype=bool) for a in ee}
-        perr = {a: np.zeros(H) for a in ee}
-        rerr = {a: np.zeros(H) for a in ee}
-        q = np.clip(warm, self._lo, self._hi)
-        q[self.model.base_cols] = warm[self.model.base_cols]
-        post = {a: (np.array(self.desc.home[ik.cols]) if self.posture == "home"
-                    else q[ik.cols].copy() if self.posture == "warm" else None)
-                for a, ik in self.ik.items()}
-        for i in range(H):
-            for j, v in targets.joints.items():
-                q[self.desc.index(j)] = v[i]
-            for a, g in targets.gripper.items():
-                q[self.desc.index(self.desc.arms[a].gripper)] = g[i]
-            p = q[self._pidx]
-            hit = (p < self._lo[self._pidx]) | (p > self._hi[self._pidx])
-            for k in np.flatnonzero(hit):
-                counter[f"joint_limit:{self.desc.position_joints[k]}"] += 1
-            q[self._pidx] = np.clip(p, self._lo[self._pidx], self._hi[self._pidx])
-            for a, Ts in ee.items():
-                ik = self.ik[a]
-                r = ik.solve(Ts[i], q, q[ik.cols], posture=post[a])
-                q[ik.cols] = r.q
-                conv[a][i], perr[a][i], rerr[a][i] = r.converged, r.pos_err, r.rot_err
-                if not r.converged:
-                    counter[f"ik_best_effort:{a}"] += 1
-            positions[i] = q
-        twist = np.zeros((H, 3)) if targets.base_twist is None else targets.base_twist.copy()
-        bmax = np.asarray(self.desc.safety.base_vel)
-        tc = np.clip(twist, -bmax, bmax)
-        if not np.array_equal(tc, twist):
-            counter["base_vel"] += int(np.sum(tc != twist))
-        return JointChunk(positions=positions, base_twist=tc, ik_converged=conv, ik_pos_err=perr,
-                          ik_rot_err=rerr, clamps=dict(counter), issues=targets.issues)
+        return ChunkPlan(self, targets, warm)
 
     def _hold(self, warm: np.ndarray, actions: np.ndarray, reason: str) -> JointChunk:
         a = np.asarray(actions)
@@ -129,3 +103,64 @@ class ChunkSolver:
         q[self.model.base_cols] = warm[self.model.base_cols]
         return JointChunk(positions=np.tile(q, (H, 1)), base_twist=np.zeros((H, 3)),
                           fault=reason)
+
+
+class ChunkPlan:
+    """A chunk being solved step by step; `advance(k)` solves up to step k (exclusive),
+    `result()` is the JointChunk of the steps solved so far."""
+
+    def __init__(self, solver: ChunkSolver, targets, warm: np.ndarray) -> None:
+        s, desc = solver, solver.desc
+        self._s, self._targets = solver, targets
+        self.horizon = H = targets.horizon
+        self._counter = ClampCounter()
+        self._ee = {a: s.limiter.clamp(a, T, targets.reference_ee[a], self._counter)
+                    for a, T in targets.ee.items()}
+        self._positions = np.empty((H, desc.n))
+        self._conv = {a: np.zeros(H, dtype=bool) for a in self._ee}
+        self._perr = {a: np.zeros(H) for a in self._ee}
+        self._rerr = {a: np.zeros(H) for a in self._ee}
+        q = np.clip(warm, s._lo, s._hi)
+        q[s.model.base_cols] = warm[s.model.base_cols]
+        self._q = q
+        self._post = {a: (np.array(desc.home[ik.cols]) if s.posture == "home"
+                          else q[ik.cols].copy() if s.posture == "warm" else None)
+                      for a, ik in s.ik.items()}
+        twist = np.zeros((H, 3)) if targets.base_twist is None else targets.base_twist.copy()
+        bmax = np.asarray(desc.safety.base_vel)
+        self._twist = np.clip(twist, -bmax, bmax)
+        if not np.array_equal(self._twist, twist):
+            self._counter["base_vel"] += int(np.sum(self._twist != twist))
+        self.solved = 0
+
+    def advance(self, k: int) -> None:
+        s, desc, q, c = self._s, self._s.desc, self._q, self._counter
+        pidx, lo, hi = s._pidx, s._lo[s._pidx], s._hi[s._pidx]
+        for i in range(self.solved, min(k, self.horizon)):
+            for j, v in self._targets.joints.items():
+                q[desc.index(j)] = v[i]
+            for a, g in self._targets.gripper.items():
+                q[desc.index(desc.arms[a].gripper)] = g[i]
+            p = q[pidx]
+            hit = (p < lo) | (p > hi)
+            for n in np.flatnonzero(hit):
+                c[f"joint_limit:{desc.position_joints[n]}"] += 1
+            q[pidx] = np.clip(p, lo, hi)
+            for a, Ts in self._ee.items():
+                ik = s.ik[a]
+                r = ik.solve(Ts[i], q, q[ik.cols], posture=self._post[a])
+                q[ik.cols] = r.q
+                self._conv[a][i], self._perr[a][i], self._rerr[a][i] = (r.converged, r.pos_err,
+                                                                       r.rot_err)
+                if not r.converged:
+                    c[f"ik_best_effort:{a}"] += 1
+            self._positions[i] = q
+            self.solved = i + 1
+
+    def result(self) -> JointChunk:
+        n = self.solved
+        return JointChunk(positions=self._positions[:n].copy(), base_twist=self._twist.copy(),
+                          ik_converged={a: v[:n].copy() for a, v in self._conv.items()},
+                          ik_pos_err={a: v[:n].copy() for a, v in self._perr.items()},
+                          ik_rot_err={a: v[:n].copy() for a, v in self._rerr.items()},
+                          clamps=dict(self._counter), issues=self._targets.issues)

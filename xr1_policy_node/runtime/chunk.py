@@ -42,5 +42,15 @@ class Chunk:
     def planned(self) -> bool:
         return self.positions is not None
 
+    @property
+    def planned_steps(self) -> int:
+        """Steps with joint targets: the worker may answer before it solved the whole plan."""
+        return 0 if self.positions is None else len(self.positions)
+
+    def with_rest(self, positions: np.ndarray, clamps: int) -> Chunk:
+        """The plan completed with its remaining rows."""
+        return replace(self, positions=np.concatenate([self.positions, positions]),
+                       clamps=self.clamps + clamps)
+
     def with_plan(self, positions: np.ndarray, base_twist: np.ndarray, clamps: int) -> Chunk:
         return replace(self, positions=positions, base_twist=base_twist, clamps=clamps)

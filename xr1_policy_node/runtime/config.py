@@ -49,6 +49,10 @@ class NodeConfig:
     degrade_policy: str = "slow"
     # Lowest chunk clock scale in "slow" degradation (1.0 = real time).
     min_chunk_clock_scale: float = 0.3
+    # IK off the latency path: the worker answers once it has solved the steps due within the
+    # latency estimate plus this many, and sends the rest of the joint plan after it.
+    # 0: the whole chunk is solved before the answer.
+    plan_ahead_steps: int = 4
     # Expected image size of every camera [px]; frames of another size are rejected.
     image_width: int = 224
     image_height: int = 224
@@ -128,6 +132,8 @@ class NodeConfig:
                 raise bad(name, "must be >= 1")
         if self.max_prefix_steps < 0:
             raise bad("max_prefix_steps", "must be >= 0")
+        if self.plan_ahead_steps < 0:
+            raise bad("plan_ahead_steps", "must be >= 0 (0: solve the whole chunk first)")
         if not 0.0 < self.min_chunk_clock_scale <= 1.0:
             raise bad("min_chunk_clock_scale", "must be in (0, 1]")
         for name in ("camera_staleness_s", "joint_state_staleness_s", "camera_state_tolerance_s",

@@ -86,6 +86,7 @@ class Controller:
         self._last_tick_wall: float | None = None
         self.trace = LatencyTrace(w)  # where the end-to-end latency goes, stage by stage
         self._awaiting_command: Chunk | None = None  # accepted, not yet commanded
+        self._waiting_for_rest: Chunk | None = None  # taken, its plan short of the due step
         self.commands_published = 0
         self.last_command: Command | None = None
 
@@ -285,6 +286,9 @@ class Controller:
             return
         if taken.dropped:
             self.scheduler.count_dropped()
+        if taken.rest is not None:
+            self._complete_plan(taken.rest_of, taken.rest, now)
+            return
         if taken.chunk is None:
             return
         self.book.clear_model_faults()  # a good answer: the model works again
@@ -295,6 +299,26 @@ class Controller:
         if self.estop or not self.active or self.book.holding:
             self.scheduler.count_dropped()
             return
+        if (chunk.planned and chunk.planned_steps < chunk.horizon
+                and self.scheduler.due_index(chunk) >= chunk.planned_steps - 1):
+            # Its plan does not reach the step due now: wait for the rest (the motion runs on
+            # the current chunk meanwhile), then splice it in.
+            self._waiting_for_rest = chunk
+            return
+        self._accept(chunk, now)
+
+    def _complete_plan(self, chunk_id: int, rest, now: float) -> None:
+        if self.scheduler.complete_plan(chunk_id, rest.positions, rest.clamps):
+            self.motion.count_clamps(rest.clamps)
+            return
+        waiting, self._waiting_for_rest = self._waiting_for_rest, None
+        if waiting is not None and waiting.chunk_id == chunk_id:
+            if self.estop or not self.active or self.book.holding:
+                self.scheduler.count_dropped()
+                return
+            self._accept(waiting.with_rest(rest.positions, rest.clamps), now)
+
+    def _accept(self, chunk: Chunk, now: float) -> None:
         if self.scheduler.accept(chunk, now):
             self.motion.count_clamps(chunk.clamps)
             for stage, seconds in chunk.trace.items():
@@ -305,7 +329,7 @@ class Controller:
 
     def _drop_chunk(self) -> None:
         self.scheduler.drop()
-        self._awaiting_command = None
+        self._awaiting_command = self._waiting_for_rest = None
 
     def _time_jump(self, now: float) -> None:
         old = self._last_now

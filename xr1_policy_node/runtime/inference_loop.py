@@ -22,12 +22,15 @@ from xr1_policy_node.runtime.stats import LatencyWindow
 
 
 class Taken(NamedTuple):
-    """What an answer of the worker brought: a chunk, a fault, or nothing usable."""
+    """What an answer of the worker brought: a chunk (its plan possibly partial), the rest of
+    a chunk's plan, a fault, or nothing usable."""
 
     chunk: Chunk | None = None
     error: str = ""  # a model fault code
     detail: str = ""
     dropped: bool = False  # a good answer for an episode that is over
+    rest: JobResult | None = None  # rows first_row.. of the plan of chunk `rest_of`
+    rest_of: int = 0
 
 
 class InferenceLoop:
@@ -42,6 +45,7 @@ class InferenceLoop:
         self.over_budget = False  # the recent latency exceeds what the prefix covers
         self.answers = 0  # results received (chunks_received of the status)
         self._seq = 0
+        self._partial = 0  # id of the chunk whose plan is still incomplete
 
     def prefix_budget(self) -> int:
         """The config's prefix budget, capped by what the checkpoint was trained with."""
@@ -64,7 +68,8 @@ class InferenceLoop:
         if steps > 0:
             prefix, prefix_ref, _, freeze = scheduler.committed(snap.stamp, steps)
         req = InferRequest(self.requests.new_id(), episode_id, snap.stamp, snap.q, snap.images,
-                           instruction, warm_q, prefix, prefix_ref, solve_ik=self.solve_ik)
+                           instruction, warm_q, prefix, prefix_ref, solve_ik=self.solve_ik,
+                           plan_first=self._plan_first())
         oldest = min(snap.image_stamps, key=snap.image_stamps.get)
         if not self.requests.submit(req, episode_id, snap.image_stamps[oldest], now,
                                     image_received=snap.image_received[oldest]):
@@ -77,6 +82,13 @@ class InferenceLoop:
         done = self.requests.answer(res)
         if done is None:
             return Taken()  # nothing, or the answer to an abandoned request
+        if res.first_row > 0:  # the rest of the last chunk's plan
+            partial, self._partial = self._partial, 0
+            if not partial:
+                return Taken()  # its first part was dropped
+            if res.error:
+                return Taken(error=res.error, detail=res.detail)
+            return Taken(rest=res, rest_of=partial)
         self.answers += 1
         if res.error:
             return Taken(error=res.error, detail=res.detail)
@@ -97,7 +109,16 @@ class InferenceLoop:
                       trace=request_trace(done, res, now), taken_at=now)
         if res.positions is not None:
             chunk = chunk.with_plan(res.positions, res.base_twist, res.clamps)
+            self._partial = 0 if res.complete else chunk.chunk_id
         return Taken(chunk=chunk)
+
+    def _plan_first(self) -> int:
+        """Steps of the plan to solve before answering: those due by the time the answer is
+        expected (the recent latency), plus plan_ahead_steps; 0 (all) without an estimate."""
+        est = self.lat_obs_chunk.recent_max(3)
+        if self.cfg.plan_ahead_steps == 0 or not math.isfinite(est):
+            return 0
+        return math.ceil(est * self.scale / self.cfg.step_dt) + self.cfg.plan_ahead_steps
 
     def _prefix_steps(self, step_dt: float) -> int:
         budget = self.prefix_budget()

@@ -45,6 +45,9 @@ class InferRequest:
     prefix_reference_q: np.ndarray | None = None
     # False in the inference role of a split pair: its executor solves IK, once.
     solve_ik: bool = True
+    # Solve the first plan_first steps, answer, then solve the rest (0: all before answering):
+    # the steps due first leave without waiting for IK of the whole chunk.
+    plan_first: int = 0
 
 
 @dataclass(frozen=True)
@@ -71,6 +74,10 @@ class JobResult:
     clamps: int = 0
     prefix_length: int = 0
     timings: dict[str, float] = field(default_factory=dict)  # seconds
+    # A plan in two answers: the first has rows 0..k-1 (complete False), the second
+    # (first_row k) the rest of `positions`; errors and whole plans come complete.
+    first_row: int = 0
+    complete: bool = True
 
 
 class JobRunner:
@@ -86,6 +93,7 @@ class JobRunner:
         self._codec = ActionCodec(self.desc)
         self._solver = ChunkSolver(self.desc)
         self._policy = None
+        self._rest = None  # (request, plan, first_row, clamps so far): steps still to solve
         self.source = "solver"
         # What the controller needs to know about the policy (horizon, trained prefix budget).
         self.info: dict[str, int] = {}
@@ -157,8 +165,26 @@ class JobRunner:
                              reference_q=np.asarray(req.q, dtype=np.float64),
                              prefix_length=n_prefix, timings=timings)
         res = self._solve(req.request_id, req.episode_id, req.stamp, actions, req.q, req.warm_q,
-                          timings)
+                          timings, first=req.plan_first)
         return _with_prefix(res, n_prefix)
+
+    def finish(self) -> JobResult | None:
+        """The rest of a plan the last answer left incomplete (None when there is none)."""
+        if self._rest is None:
+            return None
+        (request_id, episode_id, stamp), plan, k, clamps = self._rest
+        self._rest = None
+        t0 = time.perf_counter()
+        plan.advance(plan.horizon)
+        jc = plan.result()
+        positions = np.asarray(jc.positions[k:], dtype=np.float64)
+        timings = {"ik_rest": time.perf_counter() - t0}
+        if not np.all(np.isfinite(positions)):
+            return JobResult(request_id, episode_id, stamp, error="ik_nan",
+                             detail="IK produced non-finite joints", timings=timings)
+        return JobResult(request_id, episode_id, stamp, positions=positions,
+                         clamps=int(sum(jc.clamps.values())) - clamps, timings=timings,
+                         first_row=k)
 
     def solve(self, req: SolveRequest) -> JobResult:
         actions = np.asarray(req.actions, dtype=np.float32)
@@ -169,28 +195,41 @@ class JobRunner:
                            req.warm_q, {})
 
     def _solve(self, request_id: int, episode_id: int, stamp: float, actions: np.ndarray,
-               reference_q: np.ndarray, warm_q: np.ndarray, timings: dict[str, float]
-               ) -> JobResult:
+               reference_q: np.ndarray, warm_q: np.ndarray, timings: dict[str, float],
+               first: int = 0) -> JobResult:
+        from xr1_policy_node.kinematics.chunk_solver import JointChunk
+
         t0 = time.perf_counter()
+        self._rest = None
         try:
-            jc = self._solver.solve(actions, np.asarray(reference_q, dtype=np.float64),
-                                    np.asarray(warm_q, dtype=np.float64))
+            plan = self._solver.start(actions, np.asarray(reference_q, dtype=np.float64),
+                                      np.asarray(warm_q, dtype=np.float64))
+            if isinstance(plan, JointChunk):
+                jc = plan
+            else:
+                k = first if 0 < first < plan.horizon else plan.horizon
+                plan.advance(k)
+                jc = plan.result()
         except Exception as e:  # a bad chunk must not kill the worker; the robot holds
             return JobResult(request_id, episode_id, stamp, error="ik_error",
                              detail=f"{type(e).__name__}: {e}", timings=timings)
         if jc.fault:
             return JobResult(request_id, episode_id, stamp, error="ik_error", detail=jc.fault,
                              timings=timings)
+        complete = jc.horizon == len(actions)
         positions = np.asarray(jc.positions, dtype=np.float64)
         twist = np.asarray(jc.base_twist, dtype=np.float64)
         timings = {**timings, "ik": time.perf_counter() - t0}
         if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(twist))):
             return JobResult(request_id, episode_id, stamp, error="ik_nan",
                              detail="IK produced non-finite joints", timings=timings)
+        clamps = int(sum(jc.clamps.values()))
+        if not complete:
+            self._rest = ((request_id, episode_id, stamp), plan, jc.horizon, clamps)
         return JobResult(request_id, episode_id, stamp, actions=actions,
                          reference_q=np.asarray(reference_q, dtype=np.float64),
-                         positions=positions, base_twist=twist,
-                         clamps=int(sum(jc.clamps.values())), timings=timings)
+                         positions=positions, base_twist=twist, clamps=clamps,
+                         timings=timings, complete=complete)
 
 
 def _with_prefix(res: JobResult, prefix_length: int) -> JobResult:

@@ -26,6 +26,7 @@ class RequestTracker:
         self._next_id = 1
         self._generation = worker.generation
         self.in_flight: InFlight | None = None
+        self.completing: InFlight | None = None  # answered with part of its plan; rest due
 
     def new_id(self) -> int:
         self._next_id += 1
@@ -44,18 +45,28 @@ class RequestTracker:
         return True
 
     def answer(self, res: JobResult | None) -> InFlight | None:
-        """The in-flight request `res` answers (now no longer in flight), else None."""
+        """The request `res` answers: the one in flight (now no longer in flight), or for the
+        rest of a plan (res.first_row > 0) the one answered with its first part; else None."""
         self._follow_worker()
-        if res is None or self.in_flight is None or res.request_id != self.in_flight.request_id:
+        if res is None:
+            return None
+        if res.first_row > 0:
+            done = self.completing
+            if done is None or res.request_id != done.request_id:
+                return None
+            self.completing = None
+            return done
+        if self.in_flight is None or res.request_id != self.in_flight.request_id:
             return None
         done, self.in_flight = self.in_flight, None
+        self.completing = None if res.complete or res.error else done
         return done
 
     def abandon(self) -> None:
-        self.in_flight = None
+        self.in_flight = self.completing = None
 
     def _follow_worker(self) -> None:
         # A worker that died or hung with our request will never answer it.
         if self.worker.generation != self._generation:
             self._generation = self.worker.generation
-            self.in_flight = None
+            self.in_flight = self.completing = None

@@ -102,6 +102,18 @@ class ChunkScheduler:
         """1.0: real time; < 1 slows the chunk clock (degraded: chunks arrive late)."""
         self.clock.scale = scale
 
+    def due_index(self, chunk: Chunk) -> int:
+        """The index `chunk` would start at if accepted now."""
+        elapsed = self.clock.value() - self.clock.at(chunk.stamp)
+        return max(0, int(math.floor(max(0.0, elapsed) / chunk.step_dt + 1e-9)))
+
+    def complete_plan(self, chunk_id: int, positions: np.ndarray, clamps: int) -> bool:
+        """The rest of the current chunk's joint plan arrived; False if that chunk is gone."""
+        if self.chunk is None or self.chunk.chunk_id != chunk_id:
+            return False
+        self.chunk = self.chunk.with_rest(positions, clamps)
+        return True
+
     def count_dropped(self, chunks: int = 1) -> None:
         """Chunks that never reached the scheduler (another episode, a fault, e-stop)."""
         self.chunks_dropped += chunks
@@ -131,8 +143,7 @@ class ChunkScheduler:
 
     def accept(self, chunk: Chunk, now: float) -> bool:
         """Splice in a new chunk aligned by its stamp; False (and counted) if fully expired."""
-        elapsed = self.clock.value() - self.clock.at(chunk.stamp)
-        start = max(0, int(math.floor(max(0.0, elapsed) / chunk.step_dt + 1e-9)))
+        start = self.due_index(chunk)
         if start >= chunk.horizon:
             self.chunks_dropped += 1
             self.actions_dropped += chunk.horizon
@@ -181,13 +192,16 @@ class ChunkScheduler:
         ch = self.chunk
         if ch is None:
             return None
-        i = min(self.index(), ch.horizon - 1)
+        # Not past the planned steps (the rest of a plan may still be on its way: the motion
+        # then comes to rest at the last planned one and resumes when the rest arrives).
+        last = min(ch.horizon, ch.planned_steps) - 1
+        i = min(self.index(), last)
         if i <= self._index:
             return None
         self._index = i
         dt = ch.step_dt / max(self.clock.scale, 1e-6)
         p = ch.positions
-        final = i == ch.horizon - 1
+        final = i == last
         if final or self.frozen():
             vel = np.zeros_like(p[i])
             acc = np.zeros_like(p[i])

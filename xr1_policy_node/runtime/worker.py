@@ -81,7 +81,8 @@ def _worker_main(conn, spec_json: str, shm_name: str, keys: list[str], shape: li
                     instruction=header["instruction"], warm_q=arrays["warm_q"],
                     prefix_actions=arrays.get("prefix_actions"),
                     prefix_reference_q=arrays.get("prefix_reference_q"),
-                    solve_ik=header.get("solve_ik", True))
+                    solve_ik=header.get("solve_ik", True),
+                    plan_first=header.get("plan_first", 0))
                 res = runner.infer(req)
             else:
                 res = runner.solve(SolveRequest(
@@ -89,6 +90,8 @@ def _worker_main(conn, spec_json: str, shm_name: str, keys: list[str], shape: li
                     stamp=header["stamp"], actions=arrays["actions"],
                     reference_q=arrays["reference_q"], warm_q=arrays["warm_q"]))
             _send_result(conn, res)
+            if (rest := runner.finish()) is not None:  # the plan's remaining steps
+                _send_result(conn, rest)
     finally:
         del images
         shm.close()
@@ -147,7 +150,8 @@ class ProcessWorker(_Base):
         if isinstance(req, InferRequest):
             for i, k in enumerate(self._keys):
                 self._images[i] = req.images[k]
-            header.update(kind="infer", instruction=req.instruction, solve_ik=req.solve_ik)
+            header.update(kind="infer", instruction=req.instruction, solve_ik=req.solve_ik,
+                          plan_first=req.plan_first)
             arrays = {"q": req.q, "warm_q": req.warm_q}
             if req.prefix_actions is not None and len(req.prefix_actions):
                 arrays["prefix_actions"] = np.asarray(req.prefix_actions, dtype=np.float32)
@@ -177,8 +181,10 @@ class ProcessWorker(_Base):
                     self.state, self.error = FAILED, header["detail"]
                     self._proc.join(timeout=5)  # it exits after reporting: reap it
                 elif kind == "result":
-                    self._busy_since = None
-                    return _result_from(header, arrays)
+                    res = _result_from(header, arrays)
+                    if res.complete:  # busy until the last part of a plan is in
+                        self._busy_since = None
+                    return res
         except (EOFError, OSError) as e:
             self._die(f"worker pipe closed: {e}")
         if self.state in (STARTING, READY) and not self._proc.is_alive():
@@ -230,6 +236,8 @@ class ThreadWorker(_Base):
         while (req := self._requests.get()) is not None:
             res = runner.infer(req) if isinstance(req, InferRequest) else runner.solve(req)
             self._results.put(res)
+            if (rest := runner.finish()) is not None:
+                self._results.put(rest)
 
     def submit(self, req: InferRequest | SolveRequest) -> bool:
         if not self.can_submit():
@@ -243,7 +251,8 @@ class ThreadWorker(_Base):
             res = self._results.get_nowait()
         except queue.Empty:
             return None
-        self._busy_since = None
+        if res.complete:
+            self._busy_since = None
         return res
 
     def close(self, timeout: float = 3.0) -> None:
