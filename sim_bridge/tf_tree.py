@@ -169,3 +169,12 @@ def chain(edges: Sequence[Edge], target: str, source: str) -> np.ndarray:
         pose = homogeneous(e.translation, e.rotation) @ pose
         frame = e.parent
     return pose
+
+
+def edges_of(msg) -> list[Edge]:
+    """The edges of a tf2_msgs/TFMessage (or anything with .transforms of TransformStamped),
+    for `chain` to compose: how tools and tests read /tf back."""
+    return [Edge(t.header.frame_id, t.child_frame_id,
+                 (t.transform.translation.x, t.transform.translation.y, t.transform.translation.z),
+                 (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
+                  t.transform.rotation.w)) for t in msg.transforms]

@@ -19,10 +19,11 @@ import rclpy
 from geometry_msgs.msg import Twist
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from mujoco_fk import mujoco_site_pose
 from rclpy.executors import SingleThreadedExecutor
 from rosbags.highlevel import AnyReader
 
-from sim_bridge.tf_tree import Edge, chain
+from sim_bridge.tf_tree import chain, edges_of
 from xr1_msgs_py import COMMAND_QOS
 
 REPO = Path(__file__).resolve().parents[2]
@@ -49,28 +50,6 @@ def wait_until(cond, timeout: float, what: str, executor) -> None:  # noqa: ANN0
             return
         executor.spin_once(timeout_sec=0.1)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
-def edges_of(msg) -> list[Edge]:  # noqa: ANN001
-    return [Edge(t.header.frame_id, t.child_frame_id,
-                 (t.transform.translation.x, t.transform.translation.y, t.transform.translation.z),
-                 (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
-                  t.transform.rotation.w)) for t in msg.transforms]
-
-
-def mujoco_site_pose(model: mujoco.MjModel, names, positions, site: str) -> np.ndarray:  # noqa: ANN001
-    """World (= odom) pose of `site` for a joint state, by MuJoCo's own kinematics."""
-    data = mujoco.MjData(model)
-    q = dict(zip(names, positions, strict=True))
-    for arm in ("left", "right"):
-        q[f"{arm}_gripper_mimic"] = 0.5 * q[f"{arm}_gripper"]
-    for name, value in q.items():
-        data.qpos[model.jnt_qposadr[model.joint(name).id]] = value
-    mujoco.mj_kinematics(model, data)
-    s = model.site(site).id
-    t = np.eye(4)
-    t[:3, :3], t[:3, 3] = data.site_xmat[s].reshape(3, 3), data.site_xpos[s]
-    return t
 
 
 def record_demo(bag: Path) -> None:

@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 from geometry_msgs.msg import Twist
+from mujoco_fk import mujoco_site_pose
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo
@@ -18,7 +19,7 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
 from sim_bridge.robot_state import LATCHED_QOS, TF_QOS
-from sim_bridge.tf_tree import Edge, chain
+from sim_bridge.tf_tree import chain, edges_of
 from xr1_msgs_py import stamp_to_sec
 
 SCENE = REPO / "sim_bridge/assets/pick_place.xml"
@@ -37,27 +38,6 @@ def watch(probe: Probe) -> dict[str, list]:
         n.create_subscription(CameraInfo, topic.replace("image_raw", "camera_info"),
                               probe._keep(got[f"info/{key}"]), 10)
     return got
-
-
-def edges_of(msg: TFMessage) -> list[Edge]:
-    return [Edge(t.header.frame_id, t.child_frame_id,
-                 (t.transform.translation.x, t.transform.translation.y, t.transform.translation.z),
-                 (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
-                  t.transform.rotation.w)) for t in msg.transforms]
-
-
-def mujoco_site_pose(model: mujoco.MjModel, names, positions, site: str) -> np.ndarray:  # noqa: ANN001
-    data = mujoco.MjData(model)
-    q = dict(zip(names, positions, strict=True))
-    for arm in ("left", "right"):
-        q[f"{arm}_gripper_mimic"] = 0.5 * q[f"{arm}_gripper"]
-    for name, value in q.items():
-        data.qpos[model.jnt_qposadr[model.joint(name).id]] = value
-    mujoco.mj_kinematics(model, data)
-    s = model.site(site).id
-    t = np.eye(4)
-    t[:3, :3], t[:3, 3] = data.site_xmat[s].reshape(3, 3), data.site_xpos[s]
-    return t
 
 
 @pytest.fixture(scope="module")
