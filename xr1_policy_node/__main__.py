@@ -96,7 +96,7 @@ def main(args: list[str] | None = None) -> int:
         pass
     finally:
         if node is not None:
-            published = node.ctl.commands_published if node.ctl is not None else 0
+            published = node.ctl.status(0.0).commands_published if node.ctl is not None else 0
             node.hold_and_close()
             node.get_logger().info(f"shut down: robot left holding; commands_published="
                                    f"{published}")

@@ -1,9 +1,9 @@
 """The controller wires the stages of one role; one ``tick(now)`` per control period, never
 blocking. Times are seconds on the node clock (sim time under use_sim_time).
 
-    combined   InferenceLoop (policy + IK in the worker) -> ChunkScheduler -> MotionStage
+    combined   InferenceLoop (policy + IK in the worker) -> ChunkScheduler -> Executor
     inference  InferenceLoop (policy only)               -> ChunkScheduler (timing, prefix)
-    executor   ChunkIntake (IK in the worker)            -> ChunkScheduler -> MotionStage
+    executor   ChunkIntake (IK in the worker)            -> ChunkScheduler -> Executor
 
 Inputs arrive through ``on_*`` (ROS callbacks in the node, or tests); the FaultBook decides
 what holds the robot and what clears it. Chunks for /xr1/action_chunk collect in
@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
 from xr1_policy_node.runtime.chunk import Chunk
 from xr1_policy_node.runtime.chunk_intake import ChunkIntake
 from xr1_policy_node.runtime.config import NodeConfig
+from xr1_policy_node.runtime.executor import Command, Executor
 from xr1_policy_node.runtime.faults import FaultBook
 from xr1_policy_node.runtime.inference_loop import InferenceLoop, Taken
 from xr1_policy_node.runtime.instruction import InstructionError, validate_instruction
@@ -33,17 +33,7 @@ from xr1_policy_node.runtime.stats import LatencyTrace, LatencyWindow
 from xr1_policy_node.runtime.supervisor import WorkerSupervisor
 
 TIME_JUMP_S = 0.5  # the clock going back by more than this = a restarted simulator
-RESYNC_DISTANCE = 0.1  # rad or m between measured and commanded: the robot was reset
 MAX_CATCH_UP = 5  # most control periods one tick advances the motion by
-
-
-@dataclass(frozen=True)
-class Command:
-    stamp: float
-    positions: np.ndarray  # (n,) robot joint order; base entries are not commanded
-    velocities: np.ndarray  # (n,)
-    base_twist: np.ndarray  # (3,) vx, vy, wz in the base frame
-    hold: bool  # a stop / hold command (e-stop, fault, idle)
 
 
 class Controller:
@@ -74,21 +64,16 @@ class Controller:
         self._episode_start = -math.inf
         self._stopping = False  # smooth stop before a new episode starts
         self.estop = False
-        self._resync = True
-        self._resync_after = -math.inf  # only a joint state received after this counts
         self._last_now: float | None = None
         self.published_chunks: list[Chunk] = []  # for the node to publish, then clear
         # Statistics.
         w = cfg.latency_window
         self.lat_obs_chunk = LatencyWindow(w)  # executor: chunk stamp -> solved here
-        self.lat_e2e = LatencyWindow(w)
         self.period = LatencyWindow(max(w, 1000))
         self._last_tick_wall: float | None = None
         self.trace = LatencyTrace(w)  # where the end-to-end latency goes, stage by stage
-        self._awaiting_command: Chunk | None = None  # accepted, not yet commanded
+        self.executor = Executor(cfg, motion, self.scheduler, self.trace)
         self._waiting_for_rest: Chunk | None = None  # taken, its plan short of the due step
-        self.commands_published = 0
-        self.last_command: Command | None = None
 
     # ------------------------------------------------------------------ inputs
     def on_image(self, key: str, image: np.ndarray, stamp: float, now: float) -> None:
@@ -131,7 +116,7 @@ class Controller:
         self._episode_start = now
         # A sim reset (or a robot moved between episodes) moves the robot without a gap in
         # joint_states: check where it is on the first state that arrives from now on.
-        self._resync, self._resync_after = True, now
+        self.executor.resync_after(now)
         return f"episode {self.episode_id}: {text!r}"
 
     def on_estop(self, engaged: bool, now: float) -> Command | None:
@@ -143,11 +128,9 @@ class Controller:
         self.estop = True
         self._drop_chunk()
         self.requests.abandon()
-        if not self.drives or not self.motion.seeded:
+        if not self.drives or not self.executor.seeded:
             return None  # the next tick holds where the robot is measured to be
-        if first:
-            self.motion.freeze()
-        return self._emit(now, self.motion.hold_command(), hold=True)
+        return self.executor.stop_now(now, first)
 
     def on_chunk(self, chunk: Chunk, now: float) -> None:
         """Executor role: a chunk from /xr1/action_chunk (solved by the worker, then spliced)."""
@@ -160,7 +143,7 @@ class Controller:
     def apply_config(self, cfg: NodeConfig) -> None:
         """Live parameters (dry_run, degrade_policy, trigger_remaining, max_prefix_steps,
         min_chunk_clock_scale), between two ticks; the stages read them from here on."""
-        self.cfg = cfg
+        self.cfg = self.executor.cfg = cfg
         if self.loop is not None:
             self.loop.cfg = cfg
 
@@ -185,25 +168,24 @@ class Controller:
             elif mode in (Mode.WAITING, Mode.RUNNING, Mode.DEGRADED):
                 self._trigger(now)
             return None
-        if not self._resync_motion(now):
+        if self.executor.follow_state(self.buffer, now):
+            self._drop_chunk()  # re-seeded: the robot is not where the chunk assumed
+        if not self.executor.seeded:
             return None
         mode = self.mode(now)
         if mode == Mode.ESTOP:
-            return self._emit(now, self.motion.hold_command(), hold=True)
+            return self.executor.estop_hold(now)
         if mode in (Mode.HOLDING, Mode.IDLE) or self._stopping:
             if mode != Mode.HOLDING or self.book.holding:
                 self._drop_chunk()
             # Held for stale inputs only: the chunk stays; on recovery it resumes at the
             # action its timestamps say is due (the ones that passed are skipped).
-            self.motion.stop()
-            out = self.motion.update(steps)
-            if self._stopping and self.motion.at_rest():
+            cmd = self.executor.hold(now, steps)
+            if self._stopping and self.executor.at_rest():
                 self._stopping = False
-            return self._emit(now, out, hold=True)
+            return cmd
         self._trigger(now)
-        self._advance_motion()
-        cmd = self._emit(now, self.motion.update(steps), hold=False)
-        return cmd
+        return self.executor.run(now, steps)
 
     def _time_tick(self) -> None:
         wall = time.perf_counter()
@@ -224,48 +206,9 @@ class Controller:
         self._last_now = now
         return steps
 
-    def _resync_motion(self, now: float) -> bool:
-        """Seed the motion from the measured state when needed; False while unseeded."""
-        if not self.buffer.state_fresh(now):
-            self._resync, self._resync_after = True, -math.inf
-        elif self._resync and self.buffer.state_received() >= self._resync_after:
-            # First state, the state back after a gap, or the first state of a new episode.
-            # If the robot is no longer where we commanded it (restarted robot, a sim reset,
-            # moved by hand), take the measured posture as the command: holding the old one
-            # would drive it back there. After a mere delivery gap keep the smooth motion.
-            q = self.buffer.latest_q()
-            if not self.motion.seeded or self.motion.distance(q) > RESYNC_DISTANCE:
-                self._drop_chunk()
-                self.motion.seed(q)
-            self._resync = False
-        return self.motion.seeded
-
-    def _advance_motion(self) -> None:
-        was_frozen = self.scheduler.frozen()
-        wp = self.scheduler.next_waypoint()
-        if wp is not None:
-            self.motion.set_waypoint(wp)
-            first = self._awaiting_command
-            if first is not None:  # the first command that uses this chunk
-                self.lat_e2e.add(self._last_now - first.image_stamp)
-                self.trace.add("to_command", self._last_now - first.taken_at)
-                self._awaiting_command = None
-        elif self.scheduler.frozen() and not was_frozen:
-            self.motion.set_waypoint(self.scheduler.stop_waypoint())
-        if self.scheduler.remaining() == 0:
-            self.motion.stop_base()  # out of actions: the base must not keep driving
-
-    def _emit(self, now: float, out, hold: bool) -> Command:
-        cmd = Command(now, out.positions, out.velocities,
-                      np.zeros(3) if hold else out.base_twist, hold)
-        self.last_command = cmd
-        if not self.cfg.dry_run:
-            self.commands_published += 1
-        return cmd
-
     # ------------------------------------------------------------------ chunks
     def _trigger(self, now: float) -> None:
-        warm_q = self.motion.warm_q() if self.drives else None
+        warm_q = self.motion.warm_q() if self.drives else None  # IK starts where we command
         if self.intake is not None:
             if self.intake.due():
                 self.intake.request(warm_q, now)
@@ -309,7 +252,7 @@ class Controller:
 
     def _complete_plan(self, chunk_id: int, rest, now: float) -> None:
         if self.scheduler.complete_plan(chunk_id, rest.positions, rest.clamps):
-            self.motion.count_clamps(rest.clamps)
+            self.motion.count_clamps(rest.clamps)  # the accepted part's were counted already
             return
         waiting, self._waiting_for_rest = self._waiting_for_rest, None
         if waiting is not None and waiting.chunk_id == chunk_id:
@@ -320,16 +263,17 @@ class Controller:
 
     def _accept(self, chunk: Chunk, now: float) -> None:
         if self.scheduler.accept(chunk, now):
-            self.motion.count_clamps(chunk.clamps)
             for stage, seconds in chunk.trace.items():
                 self.trace.add(stage, seconds)
-            self._awaiting_command = chunk
+            if self.drives:
+                self.executor.accepted(chunk)
             if self.loop is not None:
                 self.published_chunks.append(chunk)
 
     def _drop_chunk(self) -> None:
         self.scheduler.drop()
-        self._awaiting_command = self._waiting_for_rest = None
+        self.executor.forget_chunk()
+        self._waiting_for_rest = None
 
     def _time_jump(self, now: float) -> None:
         old = self._last_now
@@ -341,10 +285,7 @@ class Controller:
         if self.intake is not None:
             self.intake.forget()
         self._episode_start = min(self._episode_start, now)
-        self._resync, self._resync_after = True, -math.inf
-        # The last command is void (a restarted sim or robot may be anywhere): command nothing
-        # until a measured state from the new time line seeds the motion, as at start-up.
-        self.motion.unseed()
+        self.executor.void()  # nothing is commanded until a state of the new time line
 
     # ------------------------------------------------------------------ mode & status
     def hold_faults(self, now: float) -> list[str]:
@@ -385,11 +326,12 @@ class Controller:
             chunk_id=ch.chunk_id if ch else 0, chunk_step=max(0, s.index()) if ch else 0,
             chunks_received=self.intake.received if self.intake else loop.answers,
             chunks_dropped=dropped, actions_dropped=s.actions_dropped,
-            commands_published=self.commands_published, clamps_total=self.motion.clamps_total,
+            commands_published=self.executor.commands_published,
+            clamps_total=self.motion.clamps_total,
             preprocess_latency_p50=pre.percentile(50), preprocess_latency_p99=pre.percentile(99),
             inference_latency_p50=inf.percentile(50), inference_latency_p99=inf.percentile(99),
-            end_to_end_latency_p50=self.lat_e2e.percentile(50),
-            end_to_end_latency_p99=self.lat_e2e.percentile(99),
+            end_to_end_latency_p50=self.executor.lat_e2e.percentile(50),
+            end_to_end_latency_p99=self.executor.lat_e2e.percentile(99),
             faults=tuple(self.faults(now)), chunk_clock_scale=loop.scale if loop else 1.0,
             control_period_p50=self.period.percentile(50),
             control_period_p99=self.period.percentile(99),
