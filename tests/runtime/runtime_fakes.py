@@ -1,15 +1,16 @@
 """A synchronous worker on a fake clock, so controller tests neither sleep nor race.
 
 InlineWorker runs the real JobRunner (real scripted policy, real IK) inside poll(): a request
-submitted at fake time t is answered by the first poll at or after t + latency.
+submitted at fake time t is answered by the first poll at or after t + latency. It also
+serves BatchRequests (the fleet role's), with JobRunner.infer_batch.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
-from xr1_policy_node.runtime.jobs import InferRequest, JobResult, JobRunner, PolicySpec
-from xr1_policy_node.runtime.worker import READY
+from xr1_policy_node.runtime.jobs import JobResult, JobRunner, PolicySpec
+from xr1_policy_node.runtime.worker import READY, run_job
 
 
 class InlineWorker:
@@ -45,7 +46,7 @@ class InlineWorker:
             return None
         req, _ = self._job
         self._job = None
-        return self._runner.infer(req) if isinstance(req, InferRequest) else self._runner.solve(req)
+        return run_job(self._runner, req)
 
     def close(self, timeout: float = 0.0) -> None:
         self._job = None

@@ -6,11 +6,15 @@ the node unsafe or meaningless, naming the field.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from xr1_msgs_py import topics
 
-ROLES = ("combined", "inference", "executor")
+ROLES = ("combined", "inference", "executor", "fleet")
+# A robot of the fleet role: a ROS namespace (tokens of letters, digits and "_", not starting
+# with a digit, no "__"), without the leading "/".
+ROBOT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
 WORKER_KINDS = ("process", "thread")
 DEGRADE_POLICIES = ("slow", "hold")
 
@@ -18,8 +22,17 @@ DEGRADE_POLICIES = ("slow", "hold")
 @dataclass(frozen=True)
 class NodeConfig:
     # "combined": inference and execution in one node; "inference": publish /xr1/action_chunk
-    # only (GPU box); "executor": consume /xr1/action_chunk and drive the robot.
+    # only (GPU box); "executor": consume /xr1/action_chunk and drive the robot; "fleet": the
+    # inference role for every robot namespace in `robots`, their requests batched.
     role: str = "combined"
+    # Fleet role: the robot namespaces it serves (e.g. [robot1, robot2]: /robot1/joint_states
+    # in, /robot1/xr1/action_chunk out). Empty for every other role.
+    robots: tuple[str, ...] = ()
+    # Fleet role: requests falling due within this window go to the model as one batch; no
+    # request waits longer for others [s].
+    batch_window_s: float = 0.005
+    # Fleet role: most requests in one batch (0: every robot); the rest go next, oldest first.
+    batch_max_size: int = 0
     # Run the lifecycle transitions configure + activate at start-up (false: stay
     # unconfigured until a lifecycle manager asks, e.g. `ros2 lifecycle set`).
     autostart: bool = True
@@ -111,6 +124,7 @@ class NodeConfig:
 
         if self.role not in ROLES:
             raise bad("role", f"must be one of {ROLES}")
+        self._check_robots(bad)
         if self.worker not in WORKER_KINDS:
             raise bad("worker", f"must be one of {WORKER_KINDS}")
         if self.time_base not in ("stamp", "receive"):
@@ -142,6 +156,26 @@ class NodeConfig:
             raise bad("worker_nice", "must be in 0..19")
         if self.torch_threads < 0:
             raise bad("torch_threads", "must be >= 0 (0: torch's default)")
+
+    def _check_robots(self, bad) -> None:
+        robots = tuple(str(r).lstrip("/") if isinstance(r, str) else r for r in self.robots)
+        object.__setattr__(self, "robots", robots)  # a list from YAML / ROS, "/robot1"
+        if self.role != "fleet":
+            if robots:
+                raise bad("robots", "only the fleet role serves robots (--role fleet)")
+            return
+        if not robots:
+            raise bad("robots", "the fleet role needs at least one robot namespace")
+        for r in robots:
+            if not isinstance(r, str) or not ROBOT_NAME.fullmatch(r) or "__" in r:
+                raise bad("robots", f"{r!r} is not a valid ROS namespace (letters, digits, "
+                                    "'_', '/' between tokens; no token starts with a digit)")
+        if len(set(robots)) != len(robots):
+            raise bad("robots", "robot namespaces must be unique")
+        if self.batch_window_s < 0:
+            raise bad("batch_window_s", "must be >= 0")
+        if self.batch_max_size < 0:
+            raise bad("batch_max_size", "must be >= 0 (0: every robot)")
 
     @property
     def control_dt(self) -> float:

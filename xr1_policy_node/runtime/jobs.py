@@ -4,6 +4,8 @@
 policy, reject non-finite output, and solve IK for the whole chunk (so the control process only
 interpolates; not for a request with solve_ik=False: the inference role leaves IK to its
 executor). ``solve``: IK only, for the executor role that receives raw chunks over DDS.
+``infer_batch``: ``infer`` for several robots at once (the fleet role), one model pass where
+the policy has ``infer_batch``; every item gets its own result, a bad item its own fault.
 """
 
 from __future__ import annotations
@@ -58,6 +60,13 @@ class SolveRequest:
 
 
 @dataclass(frozen=True)
+class BatchRequest:
+    """InferRequests of several robots (the fleet role), answered by one model pass."""
+
+    items: tuple[InferRequest, ...]
+
+
+@dataclass(frozen=True)
 class JobResult:
     request_id: int
     episode_id: int
@@ -71,6 +80,13 @@ class JobResult:
     clamps: int = 0
     prefix_length: int = 0
     timings: dict[str, float] = field(default_factory=dict)  # seconds
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """One JobResult per item of a BatchRequest, in its order."""
+
+    results: tuple[JobResult, ...]
 
 
 class JobRunner:
@@ -120,29 +136,59 @@ class JobRunner:
             self.info = {"horizon": int(pc.chunk_size), "max_prefix": int(pc.max_prefix)}
 
     def infer(self, req: InferRequest) -> JobResult:
-        Observation = self._observation_type  # noqa: N806
-
         assert self._policy is not None, "infer on a solve-only worker"
         t0 = time.perf_counter()
-        prefix = None
-        if req.prefix_actions is not None and len(req.prefix_actions) > 0:
-            targets = self._codec.decode(req.prefix_actions, req.prefix_reference_q)
-            prefix = np.asarray(self._codec.encode(targets, req.q), dtype=np.float32)
-        obs = Observation(images=req.images, state=self._codec.state_vector(req.q))
+        obs, prefix = self._prepare(req)
         t1 = time.perf_counter()
         try:
             out = self._policy.infer(obs, req.instruction, prefix=prefix)
         except Exception as e:
-            if type(e).__name__ == "NonFiniteActionError":
-                return JobResult(req.request_id, req.episode_id, req.stamp, error="model_nan",
-                                 detail=str(e))  # the model is untrusted here: report, never crash the worker
-            return JobResult(req.request_id, req.episode_id, req.stamp, error="model_error",
-                             detail=f"{type(e).__name__}: {e}")
+            return _model_failure(req, e)
+        if self._spec.extra_delay_s > 0:
+            time.sleep(self._spec.extra_delay_s)
+        return self._finish(req, out, prefix, t1 - t0, time.perf_counter() - t1)
+
+    def infer_batch(self, reqs: list[InferRequest]) -> list[JobResult]:
+        """One result per request, in order. One model pass (Policy.infer_batch) where the
+        policy has one and there is more than one request; else `infer` one by one. A batch
+        the policy refuses (ValueError: one bad item) is served one by one, so that only the
+        bad item faults."""
+        assert self._policy is not None, "infer on a solve-only worker"
+        batch = getattr(self._policy, "infer_batch", None)
+        if batch is None or len(reqs) == 1:
+            return [self.infer(r) for r in reqs]
+        t0 = time.perf_counter()
+        prepared = [self._prepare(r) for r in reqs]
+        t1 = time.perf_counter()
+        try:
+            outs = batch([obs for obs, _ in prepared], [r.instruction for r in reqs],
+                         [prefix for _, prefix in prepared])
+        except ValueError:
+            return [self.infer(r) for r in reqs]
+        except Exception as e:
+            return [_model_failure(r, e) for r in reqs]
         if self._spec.extra_delay_s > 0:
             time.sleep(self._spec.extra_delay_s)
         t2 = time.perf_counter()
+        return [_model_failure(r, out) if isinstance(out, Exception)
+                else self._finish(r, out, prefix, t1 - t0, t2 - t1)
+                for r, (_, prefix), out in zip(reqs, prepared, outs, strict=True)]
+
+    def _prepare(self, req: InferRequest):
+        """The policy's observation and the committed prefix re-expressed relative to the new
+        observation's state."""
+        prefix = None
+        if req.prefix_actions is not None and len(req.prefix_actions) > 0:
+            targets = self._codec.decode(req.prefix_actions, req.prefix_reference_q)
+            prefix = np.asarray(self._codec.encode(targets, req.q), dtype=np.float32)
+        obs = self._observation_type(images=req.images, state=self._codec.state_vector(req.q))
+        return obs, prefix
+
+    def _finish(self, req: InferRequest, out, prefix, preprocess_s: float, inference_s: float
+                ) -> JobResult:
+        """The policy's output checked, then IK (unless the request leaves it to its executor)."""
         actions = np.asarray(out.actions, dtype=np.float32)
-        timings = {"preprocess": t1 - t0, "inference": t2 - t1,
+        timings = {"preprocess": preprocess_s, "inference": inference_s,
                    **{f"model_{k}": float(v) for k, v in dict(out.timings).items()}}
         if actions.ndim != 2 or actions.shape[1] != self.desc.action_layout.dim:
             return JobResult(req.request_id, req.episode_id, req.stamp, error="model_error",
@@ -191,6 +237,16 @@ class JobRunner:
                          reference_q=np.asarray(reference_q, dtype=np.float64),
                          positions=positions, base_twist=twist,
                          clamps=int(sum(jc.clamps.values())), timings=timings)
+
+
+def _model_failure(req: InferRequest, e: Exception) -> JobResult:
+    """The fault of a policy that raised (or returned NonFiniteActionError for this item):
+    the model is untrusted here; report it, never crash the worker."""
+    if type(e).__name__ == "NonFiniteActionError":
+        return JobResult(req.request_id, req.episode_id, req.stamp, error="model_nan",
+                         detail=str(e))
+    return JobResult(req.request_id, req.episode_id, req.stamp, error="model_error",
+                     detail=f"{type(e).__name__}: {e}")
 
 
 def _with_prefix(res: JobResult, prefix_length: int) -> JobResult:

@@ -5,6 +5,8 @@ a Python thread doing inference would hold the GIL and stretch the 100 Hz contro
 Images go through one shared-memory block (written only while the worker is idle); requests
 and results are JSON headers + raw arrays over a pipe (ipc.py), no pickle of data.
 ``ThreadWorker`` runs the same JobRunner in a thread; it exists to measure the difference.
+Both also take a ``BatchRequest`` (the fleet role: one request per robot, answered by one
+``BatchResult``); a process worker for batches has one image block per robot (``slots``).
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ import numpy as np
 
 from xr1_policy_node.runtime.ipc import recv_message, send_message
 from xr1_policy_node.runtime.jobs import (
+    BatchRequest,
+    BatchResult,
     InferRequest,
     JobResult,
     JobRunner,
@@ -52,13 +56,14 @@ class _Base:
 
 # ---------------------------------------------------------------- process worker (child side)
 
-def _worker_main(conn, spec_json: str, shm_name: str, keys: list[str], shape: list[int]) -> None:
+def _worker_main(conn, spec_json: str, shm_name: str, keys: list[str], shape: list[int],
+                 slots: int = 1) -> None:
     """Entry point of the spawned worker process."""
     spec = PolicySpec(**json.loads(spec_json))
     if spec.nice > 0:
         os.nice(spec.nice)  # before loading: the load is CPU-heavy too
     shm = shared_memory.SharedMemory(name=shm_name)
-    images = np.ndarray((len(keys), *shape), dtype=np.uint8, buffer=shm.buf)
+    images = np.ndarray((slots, len(keys), *shape), dtype=np.uint8, buffer=shm.buf)
     try:
         try:
             runner = JobRunner(spec)
@@ -74,41 +79,74 @@ def _worker_main(conn, spec_json: str, shm_name: str, keys: list[str], shape: li
             if header["kind"] == "stop":
                 return
             if header["kind"] == "infer":
-                req = InferRequest(
-                    request_id=header["request_id"], episode_id=header["episode_id"],
-                    stamp=header["stamp"], q=arrays["q"],
-                    images={k: images[i].copy() for i, k in enumerate(keys)},
-                    instruction=header["instruction"], warm_q=arrays["warm_q"],
-                    prefix_actions=arrays.get("prefix_actions"),
-                    prefix_reference_q=arrays.get("prefix_reference_q"),
-                    solve_ik=header.get("solve_ik", True))
-                res = runner.infer(req)
+                _send_result(conn, runner.infer(_infer_request(header, arrays, images[0], keys)))
+            elif header["kind"] == "infer_batch":
+                reqs = [_infer_request(item, arrays, images[i], keys, f".{i}")
+                        for i, item in enumerate(header["items"])]
+                _send_batch_result(conn, runner.infer_batch(reqs))
             else:
-                res = runner.solve(SolveRequest(
+                _send_result(conn, runner.solve(SolveRequest(
                     request_id=header["request_id"], episode_id=header["episode_id"],
                     stamp=header["stamp"], actions=arrays["actions"],
-                    reference_q=arrays["reference_q"], warm_q=arrays["warm_q"]))
-            _send_result(conn, res)
+                    reference_q=arrays["reference_q"], warm_q=arrays["warm_q"])))
     finally:
         del images
         shm.close()
 
 
+def _infer_request(header: dict, arrays: dict, images: np.ndarray, keys: list[str],
+                   suffix: str = "") -> InferRequest:
+    """The InferRequest of a header (and its arrays named NAME + suffix, images of one slot)."""
+    return InferRequest(
+        request_id=header["request_id"], episode_id=header["episode_id"],
+        stamp=header["stamp"], q=arrays["q" + suffix],
+        images={k: images[i].copy() for i, k in enumerate(keys)},
+        instruction=header["instruction"], warm_q=arrays["warm_q" + suffix],
+        prefix_actions=arrays.get("prefix_actions" + suffix),
+        prefix_reference_q=arrays.get("prefix_reference_q" + suffix),
+        solve_ik=header.get("solve_ik", True))
+
+
+def _infer_payload(req: InferRequest, suffix: str = "") -> tuple[dict, dict]:
+    """Header and arrays of an InferRequest (its images go through shared memory)."""
+    header = {"request_id": req.request_id, "episode_id": req.episode_id, "stamp": req.stamp,
+              "instruction": req.instruction, "solve_ik": req.solve_ik}
+    arrays = {"q" + suffix: req.q, "warm_q" + suffix: req.warm_q}
+    if req.prefix_actions is not None and len(req.prefix_actions):
+        arrays["prefix_actions" + suffix] = np.asarray(req.prefix_actions, dtype=np.float32)
+        arrays["prefix_reference_q" + suffix] = np.asarray(req.prefix_reference_q)
+    return header, arrays
+
+
 _RESULT_ARRAYS = ("actions", "reference_q", "positions", "base_twist")
 
 
-def _send_result(conn, res: JobResult) -> None:
+def _result_payload(res: JobResult, suffix: str = "") -> tuple[dict, dict]:
     header = {f.name: getattr(res, f.name) for f in dataclasses.fields(res)
               if f.name not in _RESULT_ARRAYS}
-    header["kind"] = "result"
-    arrays = {n: getattr(res, n) for n in _RESULT_ARRAYS if getattr(res, n) is not None}
-    send_message(conn, header, arrays)
+    arrays = {n + suffix: getattr(res, n) for n in _RESULT_ARRAYS if getattr(res, n) is not None}
+    return header, arrays
 
 
-def _result_from(header: dict, arrays: dict[str, np.ndarray]) -> JobResult:
+def _send_result(conn, res: JobResult) -> None:
+    header, arrays = _result_payload(res)
+    send_message(conn, {**header, "kind": "result"}, arrays)
+
+
+def _send_batch_result(conn, results: list[JobResult]) -> None:
+    headers, arrays = [], {}
+    for i, res in enumerate(results):
+        header, more = _result_payload(res, f".{i}")
+        headers.append(header)
+        arrays.update(more)
+    send_message(conn, {"kind": "batch_result", "results": headers}, arrays)
+
+
+def _result_from(header: dict, arrays: dict[str, np.ndarray], suffix: str = "") -> JobResult:
     names = {f.name for f in dataclasses.fields(JobResult)}
     return JobResult(**{k: v for k, v in header.items() if k in names},
-                     **{k: np.array(v) for k, v in arrays.items()})
+                     **{n: np.array(arrays[n + suffix]) for n in _RESULT_ARRAYS
+                        if n + suffix in arrays})
 
 
 # ---------------------------------------------------------------- process worker (parent side)
@@ -117,19 +155,21 @@ class ProcessWorker(_Base):
     """A spawned worker process; poll() from the control loop never blocks."""
 
     def __init__(self, spec: PolicySpec, camera_keys: tuple[str, ...],
-                 image_shape: tuple[int, int]) -> None:
+                 image_shape: tuple[int, int], slots: int = 1) -> None:
+        """`slots`: the most requests of one BatchRequest (one image block each)."""
         self._keys = tuple(camera_keys)
         self._shape = (image_shape[0], image_shape[1], 3)
-        size = max(1, int(np.prod(self._shape)) * len(self._keys))  # executor: no images
+        self._slots = max(1, slots)
+        size = max(1, int(np.prod(self._shape)) * len(self._keys) * self._slots)  # executor: 0
         self._shm = shared_memory.SharedMemory(create=True, size=size)
-        self._images = np.ndarray((len(self._keys), *self._shape), dtype=np.uint8,
+        self._images = np.ndarray((self._slots, len(self._keys), *self._shape), dtype=np.uint8,
                                   buffer=self._shm.buf)
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe(duplex=True)
         self._proc = ctx.Process(
             target=_worker_main, name="xr1-inference-worker", daemon=True,
             args=(child, json.dumps(dataclasses.asdict(spec)), self._shm.name,
-                  list(self._keys), list(self._shape)))
+                  list(self._keys), list(self._shape), self._slots))
         self._proc.start()
         child.close()
         self.state = STARTING
@@ -139,21 +179,25 @@ class ProcessWorker(_Base):
     def pid(self) -> int | None:
         return self._proc.pid
 
-    def submit(self, req: InferRequest | SolveRequest) -> bool:
+    def submit(self, req: InferRequest | SolveRequest | BatchRequest) -> bool:
         if not self.can_submit():
             return False
-        header = {"request_id": req.request_id, "episode_id": req.episode_id,
-                  "stamp": req.stamp}
-        if isinstance(req, InferRequest):
-            for i, k in enumerate(self._keys):
-                self._images[i] = req.images[k]
-            header.update(kind="infer", instruction=req.instruction, solve_ik=req.solve_ik)
-            arrays = {"q": req.q, "warm_q": req.warm_q}
-            if req.prefix_actions is not None and len(req.prefix_actions):
-                arrays["prefix_actions"] = np.asarray(req.prefix_actions, dtype=np.float32)
-                arrays["prefix_reference_q"] = np.asarray(req.prefix_reference_q)
+        if isinstance(req, BatchRequest):
+            if not 0 < len(req.items) <= self._slots:
+                raise ValueError(f"a batch of {len(req.items)} for {self._slots} image slots")
+            header, arrays = {"kind": "infer_batch", "items": []}, {}
+            for i, item in enumerate(req.items):
+                self._put_images(i, item)
+                item_header, item_arrays = _infer_payload(item, f".{i}")
+                header["items"].append(item_header)
+                arrays.update(item_arrays)
+        elif isinstance(req, InferRequest):
+            self._put_images(0, req)
+            header, arrays = _infer_payload(req)
+            header["kind"] = "infer"
         else:
-            header["kind"] = "solve"
+            header = {"kind": "solve", "request_id": req.request_id,
+                      "episode_id": req.episode_id, "stamp": req.stamp}
             arrays = {"actions": req.actions, "reference_q": req.reference_q,
                       "warm_q": req.warm_q}
         try:
@@ -164,7 +208,11 @@ class ProcessWorker(_Base):
         self._busy_since = time.monotonic()
         return True
 
-    def poll(self) -> JobResult | None:
+    def _put_images(self, slot: int, req: InferRequest) -> None:
+        for i, k in enumerate(self._keys):
+            self._images[slot, i] = req.images[k]
+
+    def poll(self) -> JobResult | BatchResult | None:
         """A finished result if one is waiting; updates state (ready / failed / dead)."""
         try:
             while self._conn.poll(0):
@@ -179,6 +227,10 @@ class ProcessWorker(_Base):
                 elif kind == "result":
                     self._busy_since = None
                     return _result_from(header, arrays)
+                elif kind == "batch_result":
+                    self._busy_since = None
+                    return BatchResult(tuple(_result_from(h, arrays, f".{i}")
+                                             for i, h in enumerate(header["results"])))
         except (EOFError, OSError) as e:
             self._die(f"worker pipe closed: {e}")
         if self.state in (STARTING, READY) and not self._proc.is_alive():
@@ -209,6 +261,13 @@ class ProcessWorker(_Base):
 
 # ---------------------------------------------------------------- thread worker
 
+def run_job(runner: JobRunner, req) -> JobResult | BatchResult:
+    """What a worker answers to `req` (an infer, solve or batch request)."""
+    if isinstance(req, BatchRequest):
+        return BatchResult(tuple(runner.infer_batch(list(req.items))))
+    return runner.infer(req) if isinstance(req, InferRequest) else runner.solve(req)
+
+
 class ThreadWorker(_Base):
     """Same contract as ProcessWorker, in a thread of this process (holds the GIL)."""
 
@@ -228,10 +287,9 @@ class ThreadWorker(_Base):
             return
         self.source, self.info, self.state = runner.source, runner.info, READY
         while (req := self._requests.get()) is not None:
-            res = runner.infer(req) if isinstance(req, InferRequest) else runner.solve(req)
-            self._results.put(res)
+            self._results.put(run_job(runner, req))
 
-    def submit(self, req: InferRequest | SolveRequest) -> bool:
+    def submit(self, req: InferRequest | SolveRequest | BatchRequest) -> bool:
         if not self.can_submit():
             return False
         self._busy_since = time.monotonic()
