@@ -1,4 +1,7 @@
-"""`python -m xr1_policy_node --config config/node.yaml [--checkpoint DIR]`: the policy node."""
+"""`python -m xr1_policy_node --config config/node.yaml [--checkpoint DIR]`: the policy node.
+
+`--role fleet --set "robots=[robot1, robot2]"`: one inference node for several robots
+(xr1_policy_node/fleet_node.py, docs/FLEET.md)."""
 
 from __future__ import annotations
 
@@ -15,7 +18,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m xr1_policy_node", description=__doc__)
     p.add_argument("--config", default="config/node.yaml", help="ROS 2 params YAML")
     p.add_argument("--checkpoint", help="checkpoint directory (overrides the config)")
-    p.add_argument("--role", choices=("combined", "inference", "executor"),
+    p.add_argument("--role", choices=("combined", "inference", "executor", "fleet"),
                    help="override the config's role")
     p.add_argument("--dry-run", action="store_true", help="compute everything, publish no command")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -40,6 +43,8 @@ def load_config(args: argparse.Namespace):
                              f"{sorted(names)}")
         val = yaml.safe_load(value)
         want = type(getattr(cfg, key))
+        if want is tuple and isinstance(val, list):  # robots=[robot1, robot2]
+            val = tuple(val)
         if want is float and isinstance(val, int):
             val = float(val)
         if want is str and val is None:
@@ -70,7 +75,10 @@ def main(args: list[str] | None = None) -> int:
         print(f"xr1_policy_node: {e}", file=sys.stderr)
         return 2
 
-    from xr1_policy_node.node import PolicyNode
+    if cfg.role == "fleet":
+        from xr1_policy_node.fleet_node import FleetNode as NodeClass
+    else:
+        from xr1_policy_node.node import PolicyNode as NodeClass
 
     # Our own SIGINT/SIGTERM handling: the context must stay up long enough to publish a
     # final hold command.
@@ -81,7 +89,7 @@ def main(args: list[str] | None = None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     node = None
     try:
-        node = PolicyNode(cfg)
+        node = NodeClass(cfg)
         # Every callback is short (the policy runs in its own process), so one thread serves
         # them all; rclpy's MultiThreadedExecutor costs more Python time per callback than
         # it could save here.
@@ -96,7 +104,8 @@ def main(args: list[str] | None = None) -> int:
         pass
     finally:
         if node is not None:
-            published = node.ctl.commands_published if node.ctl is not None else 0
+            ctl = getattr(node, "ctl", None)  # the fleet role commands nothing
+            published = ctl.commands_published if ctl is not None else 0
             node.hold_and_close()
             node.get_logger().info(f"shut down: robot left holding; commands_published="
                                    f"{published}")

@@ -58,7 +58,8 @@ LIVE_PARAMETERS = ("dry_run", "degrade_policy", "trigger_remaining", "max_prefix
 CLOCK_STALL_S = 1.0  # wall seconds without the node clock moving = a stalled /clock
 
 
-def make_supervisor(cfg: NodeConfig, desc_path: str) -> WorkerSupervisor:
+def make_supervisor(cfg: NodeConfig, desc_path: str, slots: int = 1) -> WorkerSupervisor:
+    """The worker of a node; `slots`: robots whose requests one batch holds (fleet role)."""
     spec = PolicySpec(robot_description=desc_path, checkpoint=resolve_path(cfg.checkpoint),
                       scripted=cfg.scripted_policy, extra_delay_s=cfg.inference_extra_delay_s,
                       solve_only=cfg.role == "executor", torch_threads=cfg.torch_threads,
@@ -68,7 +69,7 @@ def make_supervisor(cfg: NodeConfig, desc_path: str) -> WorkerSupervisor:
     def factory():
         if cfg.worker == "thread":
             return ThreadWorker(spec)
-        return ProcessWorker(spec, keys, (cfg.image_height, cfg.image_width))
+        return ProcessWorker(spec, keys, (cfg.image_height, cfg.image_width), slots)
 
     return WorkerSupervisor(factory, cfg.inference_timeout_s, cfg.worker_start_timeout_s)
 
@@ -85,8 +86,10 @@ class PolicyNode(LifecycleNode):
         from xr1_policy_node.kinematics import RobotDescription
 
         self.cfg = cfg = _declare(self, cfg)
+        if cfg.role == "fleet":  # set by a ROS parameter: the fleet is a node of its own
+            raise ValueError("role fleet: give it to --role or in the --config file")
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._refuse_invalid_transitions()
+        refuse_invalid_transitions(self)
         desc_path = resolve_path(cfg.robot_description)
         desc = RobotDescription.load(desc_path)
         self._names = tuple(desc.joint_order)
@@ -102,17 +105,10 @@ class PolicyNode(LifecycleNode):
         control = self._control_group
         status = MutuallyExclusiveCallbackGroup()
 
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state,
-                                 qos.SENSOR_QOS, callback_group=inputs)
-        if cfg.role != "executor":
-            for key, topic in topics.CAMERAS.items():
-                self.create_subscription(Image, topic, lambda m, k=key: self._on_image(k, m),
-                                         qos.SENSOR_QOS, callback_group=inputs)
-        # raw=True: invalid UTF-8 must reach our validator, not raise inside rclpy.
-        self.create_subscription(String, topics.INSTRUCTION, self._on_instruction,
-                                 qos.INSTRUCTION_QOS, callback_group=inputs, raw=True)
-        self.create_subscription(Bool, topics.ESTOP, self._on_estop, qos.ESTOP_QOS,
-                                 callback_group=control)
+        self._inputs = ControllerInputs(lambda: self.ctl, self._lock, self._names, self._now,
+                                        self._stamp, self.get_logger())
+        subscribe_inputs(self, "", self._inputs, self._on_estop, inputs, control,
+                         cameras=cfg.role != "executor")
         self._traj_pub = self._twist_pub = self._chunk_pub = None
         if drives:
             self._traj_pub = self.create_publisher(JointTrajectory, topics.JOINT_TRAJECTORY,
@@ -190,24 +186,6 @@ class PolicyNode(LifecycleNode):
         self.hold_and_close()
         return TransitionCallbackReturn.SUCCESS
 
-    def _refuse_invalid_transitions(self) -> None:
-        """rclpy (Jazzy) raises out of its change_state service on a transition the current
-        state does not have (e.g. activate while unconfigured), which ends the executor's spin:
-        answer such a request with success = false instead, as rclcpp does."""
-        service = self._service_change_state
-        inner = service.callback
-
-        def guarded(request, response):
-            try:
-                return inner(request, response)
-            except Exception as e:  # rclpy's RCLError "Transition is not registered"
-                self.get_logger().warning(f"lifecycle transition {request.transition.id} refused "
-                                          f"in state {self._state_machine.current_state[1]}: {e}")
-                response.success = False
-                return response
-
-        service.callback = guarded
-
     def _stop_ticking(self) -> None:
         if self._control_thread is not None:
             self._control_thread.stop()  # no tick may follow the hold command
@@ -238,56 +216,13 @@ class PolicyNode(LifecycleNode):
 
     # ------------------------------------------------------------------ helpers
     def _bad_input(self, source: str, code: str, detail: str, now: float) -> None:
-        with self._lock:
-            if self.ctl is not None:  # before configure, inputs are not read at all
-                self.ctl.on_bad_input(source, code, detail, now)
+        self._inputs.bad_input(source, code, detail, now)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _stamp(self, header, now: float) -> float:
         return now if self.cfg.time_base == "receive" else stamp_to_sec(header.stamp)
-
-    # ------------------------------------------------------------------ inputs
-    def _on_image(self, key: str, msg: Image) -> None:
-        now = self._now()
-        try:
-            arr = np.array(image_to_numpy(msg, "rgb8"))  # copy: the message is reused
-        except MessageError as e:
-            self._bad_input(key, f"bad_image:{key}", str(e), now)
-            return
-        with self._lock:
-            if self.ctl is None:  # not configured
-                return
-            self.ctl.on_image(key, arr, self._stamp(msg.header, now), now)
-
-    def _on_joint_state(self, msg: JointState) -> None:
-        now = self._now()
-        try:
-            q = joint_state_to_numpy(msg, self._names).position
-        except MessageError as e:
-            self._bad_input("joint_states", "bad_joint_state", str(e), now)
-            return
-        with self._lock:
-            if self.ctl is None:  # not configured
-                return
-            self.ctl.on_joint_state(q, self._stamp(msg.header, now), now)
-
-    def _on_instruction(self, raw: bytes) -> None:
-        from xr1_policy_node.runtime.instruction import InstructionError, cdr_string_payload
-
-        now = self._now()
-        try:
-            payload = cdr_string_payload(raw)
-        except InstructionError as e:
-            self._bad_input("instruction", e.code, str(e), now)
-            self.get_logger().warning(f"instruction rejected: {e}")
-            return
-        with self._lock:
-            if self.ctl is None:  # not configured
-                return
-            what = self.ctl.on_instruction(payload, now)
-        self.get_logger().info(f"instruction {what}")
 
     # ------------------------------------------------------------------ for the task action
     @property
@@ -411,14 +346,8 @@ class PolicyNode(LifecycleNode):
 
     def _publish_chunks(self) -> None:
         while self._chunk_queue:
-            ch = self._chunk_queue.popleft()
-            self._chunk_pub.publish(chunk_to_msg(ActionChunkData(
-                actions=ch.actions, stamp=ch.stamp, chunk_id=ch.chunk_id,
-                episode_id=ch.episode_id, step_dt=ch.step_dt,
-                layout_version=self._layout,
-                reference=JointArrays(self._names, ch.reference_q, stamp=ch.stamp),
-                prefix_length=ch.prefix_length, source=ch.source,
-                inference_latency=ch.inference_latency)))
+            self._chunk_pub.publish(chunk_message(self._chunk_queue.popleft(), self._names,
+                                                  self._layout))
 
     def _start_control_thread(self) -> None:
         if self._control_thread is not None:
@@ -479,17 +408,8 @@ class PolicyNode(LifecycleNode):
              f"SCHED_FIFO {ct.priority}" if ct.realtime else "normal priority",
              # deadlines the wall-clock control thread missed (overruns; not made up later)
              "control_deadline_misses": 0 if ct is None else ct.skipped}))
-        if snap.mode != self._last_mode or snap.faults != self._last_faults:
-            text = (f"mode={snap.mode.name} episode={snap.episode_id} "
-                    f"faults={list(snap.faults)} "
-                    + " ".join(f"[{k}: {snap.fault_details[k]}]" for k in snap.faults
-                               if k in snap.fault_details))
-            # rclpy pins a severity per call site: one call per severity.
-            if snap.faults:
-                self.get_logger().warning(text)
-            else:
-                self.get_logger().info(text)
-            self._last_mode, self._last_faults = snap.mode, snap.faults
+        self._last_mode, self._last_faults = log_status_change(
+            self.get_logger(), "", snap, (self._last_mode, self._last_faults))
 
     def hold_and_close(self) -> None:
         """Shutdown: leave the robot holding where it is (if it was being commanded), then
@@ -501,6 +421,122 @@ class PolicyNode(LifecycleNode):
             self._goals.destroy()
             self._goals = None
         self._close_worker()
+
+
+def refuse_invalid_transitions(node: LifecycleNode) -> None:
+    """rclpy (Jazzy) raises out of its change_state service on a transition the current
+    state does not have (e.g. activate while unconfigured), which ends the executor's spin:
+    answer such a request with success = false instead, as rclcpp does."""
+    service = node._service_change_state
+    inner = service.callback
+
+    def guarded(request, response):
+        try:
+            return inner(request, response)
+        except Exception as e:  # rclpy's RCLError "Transition is not registered"
+            node.get_logger().warning(f"lifecycle transition {request.transition.id} refused "
+                                      f"in state {node._state_machine.current_state[1]}: {e}")
+            response.success = False
+            return response
+
+    service.callback = guarded
+
+
+def subscribe_inputs(node: Node, prefix: str, inputs: ControllerInputs, on_estop, group,
+                     estop_group, cameras: bool = True) -> None:
+    """One robot's input topics (joint states, cameras, instruction, e-stop), each name
+    `prefix` + the default (prefix "/robot1/" for a robot of the fleet role)."""
+    node.create_subscription(JointState, prefix + topics.JOINT_STATES, inputs.joint_state,
+                             qos.SENSOR_QOS, callback_group=group)
+    if cameras:
+        for key, topic in topics.CAMERAS.items():
+            node.create_subscription(Image, prefix + topic, lambda m, k=key: inputs.image(k, m),
+                                     qos.SENSOR_QOS, callback_group=group)
+    # raw=True: invalid UTF-8 must reach our validator, not raise inside rclpy.
+    node.create_subscription(String, prefix + topics.INSTRUCTION, inputs.instruction,
+                             qos.INSTRUCTION_QOS, callback_group=group, raw=True)
+    node.create_subscription(Bool, prefix + topics.ESTOP, on_estop, qos.ESTOP_QOS,
+                             callback_group=estop_group)
+
+
+class ControllerInputs:
+    """The input callbacks of one Controller: convert the message (a bad one is that robot's
+    fault), then hand it over under the lock. `get_ctl()` is None before configure: inputs are
+    not read at all then."""
+
+    def __init__(self, get_ctl, lock: threading.Lock, names: tuple[str, ...], now, stamp,
+                 logger, label: str = "") -> None:
+        self._ctl, self._lock, self._names = get_ctl, lock, names
+        self._now, self._stamp, self._log = now, stamp, logger
+        self._label = label  # log prefix ("robot1: " in the fleet role)
+
+    def bad_input(self, source: str, code: str, detail: str, now: float) -> None:
+        with self._lock:
+            if (ctl := self._ctl()) is not None:
+                ctl.on_bad_input(source, code, detail, now)
+
+    def image(self, key: str, msg: Image) -> None:
+        now = self._now()
+        try:
+            arr = np.array(image_to_numpy(msg, "rgb8"))  # copy: the message is reused
+        except MessageError as e:
+            self.bad_input(key, f"bad_image:{key}", str(e), now)
+            return
+        with self._lock:
+            if (ctl := self._ctl()) is not None:
+                ctl.on_image(key, arr, self._stamp(msg.header, now), now)
+
+    def joint_state(self, msg: JointState) -> None:
+        now = self._now()
+        try:
+            q = joint_state_to_numpy(msg, self._names).position
+        except MessageError as e:
+            self.bad_input("joint_states", "bad_joint_state", str(e), now)
+            return
+        with self._lock:
+            if (ctl := self._ctl()) is not None:
+                ctl.on_joint_state(q, self._stamp(msg.header, now), now)
+
+    def instruction(self, raw: bytes) -> None:
+        from xr1_policy_node.runtime.instruction import InstructionError, cdr_string_payload
+
+        now = self._now()
+        try:
+            payload = cdr_string_payload(raw)
+        except InstructionError as e:
+            self.bad_input("instruction", e.code, str(e), now)
+            self._log.warning(f"{self._label}instruction rejected: {e}")
+            return
+        with self._lock:
+            if (ctl := self._ctl()) is None:
+                return
+            what = ctl.on_instruction(payload, now)
+        self._log.info(f"{self._label}instruction {what}")
+
+
+def chunk_message(ch: Chunk, names: tuple[str, ...], layout: str) -> ActionChunk:
+    """A Chunk as /xr1/action_chunk."""
+    return chunk_to_msg(ActionChunkData(
+        actions=ch.actions, stamp=ch.stamp, chunk_id=ch.chunk_id, episode_id=ch.episode_id,
+        step_dt=ch.step_dt, layout_version=layout,
+        reference=JointArrays(names, ch.reference_q, stamp=ch.stamp),
+        prefix_length=ch.prefix_length, source=ch.source,
+        inference_latency=ch.inference_latency))
+
+
+def log_status_change(logger, label: str, snap: StatusSnapshot, last: tuple) -> tuple:
+    """Log mode and faults when they differ from `last` (mode, faults); returns the new."""
+    if (snap.mode, snap.faults) != last:
+        text = (f"{label}mode={snap.mode.name} episode={snap.episode_id} "
+                f"faults={list(snap.faults)} "
+                + " ".join(f"[{k}: {snap.fault_details[k]}]" for k in snap.faults
+                           if k in snap.fault_details))
+        # rclpy pins a severity per call site: one call per severity.
+        if snap.faults:
+            logger.warning(text)
+        else:
+            logger.info(text)
+    return snap.mode, snap.faults
 
 
 def _reorder(ref: JointArrays, names: tuple[str, ...]) -> np.ndarray:
@@ -596,6 +632,11 @@ def _declare(node: Node, cfg: NodeConfig) -> NodeConfig:
         default = getattr(cfg, f.name)
         desc = ParameterDescriptor(description=comments.get(f.name, ""),
                                    read_only=f.name not in LIVE_PARAMETERS)
+        if isinstance(default, tuple):  # robots: a string array; an empty one has no type
+            value = node.declare_parameter(f.name, list(default) or Parameter.Type.STRING_ARRAY,
+                                           desc).value
+            values[f.name] = default if value is None else tuple(value)
+            continue
         value = node.declare_parameter(f.name, default, desc).value
         values[f.name] = float(value) if isinstance(default, float) else value
     try:
