@@ -101,7 +101,7 @@ def _console_scripts(pkg: str) -> dict[str, str]:
 
 def test_launch_files_compile_and_start_real_executables(tmp_path):
     assert {p.name for p in LAUNCH_FILES} == {
-        "sim.launch.py", "policy.launch.py", "split_inference.launch.py"}
+        "sim.launch.py", "policy.launch.py", "split_inference.launch.py", "fleet.launch.py"}
     for path in LAUNCH_FILES:
         py_compile.compile(str(path), cfile=str(tmp_path / (path.name + "c")), doraise=True)
         calls = _node_calls(path)
