@@ -210,6 +210,6 @@ class FleetNode(LifecycleNode):
         for r, snap in snaps:
             r.status_pub.publish(status_msg(snap, stamp))
             diag.status += diagnostics_msg(snap, f"{self.get_name()}/{r.name}", stamp,
-                                           batching).status
+                                           batching, kind="fleet inference").status
             r.last = log_status_change(self.get_logger(), f"{r.name}: ", snap, r.last)
         self._diag_pub.publish(diag)

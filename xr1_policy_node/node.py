@@ -570,10 +570,10 @@ def status_msg(s: StatusSnapshot, stamp) -> PolicyStatus:
     return m
 
 
-def diagnostics_msg(s: StatusSnapshot, name: str, stamp, extra: dict | None = None
-                    ) -> DiagnosticArray:
+def diagnostics_msg(s: StatusSnapshot, name: str, stamp, extra: dict | None = None,
+                    kind: str = "executor") -> DiagnosticArray:
     st = DiagnosticStatus()
-    st.name = f"{name}: executor"
+    st.name = f"{name}: {kind}"
     st.hardware_id = "xr1"
     if s.mode in (Mode.HOLDING, Mode.ESTOP):
         st.level = DiagnosticStatus.ERROR

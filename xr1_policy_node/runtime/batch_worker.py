@@ -13,7 +13,9 @@ ports, so a robot that got its chunk can ask again in the same tick) and ``send_
 When a batch goes (``send_due``):
 - at once when every open port has a request pending, or `max_batch` are pending;
 - else when the oldest pending request would wait longer than `window_s` by waiting for the
-  next pump (`tick_s` later): no request waits longer than the window for batch-mates;
+  next pump (`tick_s` later): no request waits longer than the window for batch-mates (a
+  window below `tick_s` batches the requests of one tick; the time the other robots' ticks of
+  that period take still counts in the measured `max_wait`);
 - never while the worker is busy: then no port accepts a request (`can_submit` is False, as
   for one robot's supervisor), so each robot's observation is taken when the worker is free.
 A robot with stale inputs, an e-stop or no episode submits nothing, so it is simply not in the
