@@ -613,6 +613,23 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def _declare_string_array(node: Node, name: str, default: tuple[str, ...],
+                          desc: ParameterDescriptor) -> tuple[str, ...]:
+    """A string-array parameter (robots). An empty list has no type of its own (rclpy would
+    make it a byte array): declare it by type, set it to [] unless overridden (an unset
+    parameter makes get_parameters answer nothing, so `param dump` fails), then make it
+    read-only as described."""
+    kind = Parameter.Type.STRING_ARRAY
+    value = node.declare_parameter(name, list(default) or kind,
+                                   ParameterDescriptor(description=desc.description)).value
+    if value is None:
+        node.set_parameters([Parameter(name, kind, [])])
+        value = []
+    node.set_descriptor(name, ParameterDescriptor(description=desc.description,
+                                                  read_only=desc.read_only, type=kind.value))
+    return tuple(value)
+
+
 def _declare(node: Node, cfg: NodeConfig) -> NodeConfig:
     """Declare every config field as a typed ROS parameter, described by its dataclass comment
     and read-only unless it can change live. The config (--config file, --set) gives the
@@ -632,10 +649,8 @@ def _declare(node: Node, cfg: NodeConfig) -> NodeConfig:
         default = getattr(cfg, f.name)
         desc = ParameterDescriptor(description=comments.get(f.name, ""),
                                    read_only=f.name not in LIVE_PARAMETERS)
-        if isinstance(default, tuple):  # robots: a string array; an empty one has no type
-            value = node.declare_parameter(f.name, list(default) or Parameter.Type.STRING_ARRAY,
-                                           desc).value
-            values[f.name] = default if value is None else tuple(value)
+        if isinstance(default, tuple):
+            values[f.name] = _declare_string_array(node, f.name, default, desc)
             continue
         value = node.declare_parameter(f.name, default, desc).value
         values[f.name] = float(value) if isinstance(default, float) else value
