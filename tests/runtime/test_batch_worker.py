@@ -144,7 +144,6 @@ def test_a_request_waits_for_batch_mates_at_most_the_window(window, sent_after):
     p1, p2, p3 = (front.port(f"r{i}") for i in (1, 2, 3))
     _ready(front)
     assert p1.submit(_req(1))
-    assert not p1.can_submit()  # one request per robot
     ticks = 0
     while True:  # the node's tick: send_due, 10 ms, collect (the others never ask)
         front.send_due()
@@ -180,6 +179,26 @@ def test_a_batch_goes_at_once_when_every_robot_has_asked_or_it_is_full():
     assert ports[0].submit(_req(10)) and ports[1].submit(_req(11))
     front.send_due()
     assert [len(b.items) for b in worker.submitted] == [3, 2]
+
+
+def test_an_abandoned_request_still_waiting_is_replaced_by_the_robots_next():
+    clock = Clock()
+    front, worker = _front(clock, window=0.03)
+    p1, _ = front.port("r1"), front.port("r2")
+    _ready(front)
+    assert p1.submit(_req(1)) and p1.busy
+    clock.t += 0.01
+    front.collect()
+    # (its RequestTracker abandoned request 1, e.g. on a new instruction, and asks again)
+    assert p1.can_submit() and p1.submit(_req(2))
+    for _ in range(3):
+        front.send_due()
+        clock.t = round(clock.t + DT, 9)
+        front.collect()
+    # One request went, the new one, within the window counted from the first.
+    assert [[i.request_id for i in b.items] for b in worker.submitted] == [[2]]
+    assert front.max_wait <= 0.03 + 1e-9
+    assert not p1.can_submit()  # in the worker now: one request per robot there
 
 
 def test_robots_left_over_by_max_batch_lead_the_next_batch():

@@ -96,11 +96,19 @@ class BatchFront:
         return self._in_worker is None and self.supervisor.can_submit()
 
     def _enqueue(self, port: BatchPort, req: InferRequest) -> None:
-        self._queue.append(_Pending(port, req, self._clock(), self._ticks))
+        # A robot's RequestTracker submits again only after abandoning its request (a new
+        # instruction, an e-stop): one still waiting here is replaced, keeping its place.
+        old = next((p for p in self._queue if p.port is port), None)
+        if old is None:
+            self._queue.append(_Pending(port, req, self._clock(), self._ticks))
+        else:
+            self._queue = deque(p._replace(request=req) if p is old else p for p in self._queue)
+
+    def _in_worker_has(self, port: BatchPort) -> bool:
+        return self._in_worker is not None and port in self._in_worker
 
     def _pending(self, port: BatchPort) -> bool:
-        return any(p.port is port for p in self._queue) or (
-            self._in_worker is not None and port in self._in_worker)
+        return any(p.port is port for p in self._queue) or self._in_worker_has(port)
 
     def _forget(self, port: BatchPort) -> None:
         self._queue = deque(p for p in self._queue if p.port is not port)
@@ -174,7 +182,9 @@ class BatchPort:
         return self._front._pending(self)
 
     def can_submit(self) -> bool:
-        return not self.closed and not self.busy and self._front._accepting()
+        """The worker is free and this robot's last request is not in it (one still waiting
+        for its batch is replaced by the next: see BatchFront._enqueue)."""
+        return not self.closed and not self._front._in_worker_has(self) and self._front._accepting()
 
     def submit(self, req: InferRequest) -> bool:
         if not self.can_submit():
