@@ -108,18 +108,24 @@ CASES = (  # name, instruction sent, node params
     ("process_normal_prio", True, ("control_priority=0",)),
     ("process_niced_worker", True, ("control_priority=0", "worker_nice=10")),
     ("thread_worker", True, ("worker=thread",)),
+    # A split pair on this machine: an inference node publishing /xr1/action_chunk and the
+    # executor (measured) solving IK and commanding; its "transport" stage is the DDS hop.
+    ("split_executor", True, ("role=executor",)),
 )
+INFERENCE_NODE = ("--role", "inference", "--ros-args", "-r", "/xr1/status:=/xr1/inference/status",
+                  "-r", "/diagnostics:=/inference/diagnostics", "-r", "__node:=xr1_inference")
 
 
 def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work: Path,
               probe: _Probe) -> dict:
     # At 100 Hz the node's last WINDOW_S * 100 periods are exactly our measuring window.
     window = int(100 * WINDOW_S)
-    node = _start([PY, "-m", "xr1_policy_node", "--config", "config/node.yaml",
-                   "--checkpoint", ckpt, "--set", "use_sim_time=false",
-                   "--set", "time_base=receive", "--set", f"latency_window={window}",
-                   *[a for kv in sets for a in ("--set", kv)]],
-                  work / f"node_{name}.log")
+    common = [PY, "-m", "xr1_policy_node", "--config", "config/node.yaml", "--checkpoint", ckpt,
+              "--set", "use_sim_time=false", "--set", "time_base=receive",
+              "--set", f"latency_window={window}"]
+    node = _start([*common, *[a for kv in sets for a in ("--set", kv)]], work / f"node_{name}.log")
+    split = "role=executor" in sets
+    helper = _start([*common, *INFERENCE_NODE], work / f"inference_{name}.log") if split else None
     try:
         probe.status = None
         if not _wait(lambda: probe.status is not None and probe.status.commands_published > 50,
@@ -140,6 +146,8 @@ def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work:
         d = probe.diag
     finally:
         _stop(node)
+        if helper is not None:
+            _stop(helper)
     # Commands lost: published between two status messages (the node's own counter) minus
     # those the probe received between their arrivals (+-1 for ordering at the edges).
     published = s1.commands_published - s0.commands_published
@@ -216,6 +224,13 @@ def run() -> dict:
                 cells.append(f"{c}={out.get(f'{c}.stage.{stage}_p50_ms', np.nan):6.1f} / "
                              f"{out.get(f'{c}.stage.{stage}_p99_ms', np.nan):6.1f}")
         print(f"  {stage:12s} " + "  ".join(cells))
+    hop = (out.get("split_executor.stage.transport_p50_ms", np.nan),
+           out.get("split_executor.stage.transport_p99_ms", np.nan))
+    out["dds_hop_p50_ms"], out["dds_hop_p99_ms"] = hop
+    print(f"  DDS hop of a split pair (inference node -> executor, this machine): p50 "
+          f"{hop[0]:.1f} ms, p99 {hop[1]:.1f} ms; end to end p50 split "
+          f"{out.get('split_executor.end_to_end_p50_ms', np.nan):.1f} ms (from the observation) "
+          f"vs combined {out.get('process_worker.end_to_end_p50_ms', np.nan):.1f} ms")
     for case in names[1:]:
         print(f"  {case}: p99 period {out[f'{case}.p99_vs_nominal']:.2f}x nominal, "
               f"{out[f'{case}.p99_vs_idle']:.2f}x idle "

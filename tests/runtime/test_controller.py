@@ -417,9 +417,10 @@ def test_executor_role_solves_received_chunks_and_drops_bad_ones(rig_factory):
     actions[:, 17] = np.linspace(0.0, 0.2, 30)  # waist_yaw delta (layout v1)
 
     def chunk(cid, stamp, layout="1", dim=d):
-        return Chunk(chunk_id=cid, episode_id=1, stamp=stamp, step_dt=1 / 30,
+        # Computed 30 ms after its observation by the inference node.
+        return Chunk(chunk_id=cid, episode_id=1, stamp=stamp - 0.05, step_dt=1 / 30,
                      actions=np.zeros((30, dim), np.float32) if dim != d else actions,
-                     reference_q=rig.q.copy(), layout_version=layout)
+                     reference_q=rig.q.copy(), layout_version=layout, inference_latency=0.03)
 
     rig.ctl.on_chunk(chunk(1, rig.now(), layout="2"), rig.now())
     assert "bad_chunk" in rig.ctl.faults(rig.now())
@@ -431,6 +432,7 @@ def test_executor_role_solves_received_chunks_and_drops_bad_ones(rig_factory):
     assert max(waist) - waist[0] > 0.1  # the solved chunk drove the waist
     solves = rig.sup.worker.submitted
     assert len(solves) == 1 and type(solves[0]).__name__ == "SolveRequest"
+    assert abs(s.latency_stages["transport"][0] - 0.02) < 1e-6  # the hop: 50 ms - 30 ms
     _check_continuous(rig.log)
 
 

@@ -6,6 +6,7 @@ of another action layout or computed before the current instruction are dropped.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 from xr1_policy_node.runtime.chunk import Chunk
@@ -24,9 +25,14 @@ class ChunkIntake:
         self._pending: Chunk | None = None
         self._last_id: int | None = None
 
-    def offer(self, chunk: Chunk, episode_start: float) -> str:
+    def offer(self, chunk: Chunk, episode_start: float, now: float) -> str:
         """Queue a received chunk for solving; returns why it was refused ("" if queued)."""
         self.received += 1
+        if math.isfinite(chunk.inference_latency):
+            # The DDS hop: the inference node took its answer at stamp + inference_latency
+            # and published it from the same tick (one clock: same machine or synchronised).
+            hop = now - (chunk.stamp + chunk.inference_latency)
+            chunk = replace(chunk, trace={"transport": hop})
         if chunk.layout_version != self.layout_version or chunk.actions.shape[1] != self.action_dim:
             self.dropped += 1
             return (f"layout {chunk.layout_version!r} / dim {chunk.actions.shape[1]} does not "
@@ -59,7 +65,8 @@ class ChunkIntake:
             return Taken(error=res.error, detail=res.detail)
         worker = res.timings.get("ik", 0.0)
         planned = replace(done.chunk.with_plan(res.positions, res.base_twist, res.clamps),
-                          trace={"worker": worker, "pipe": now - done.sent_at - worker},
+                          trace={**done.chunk.trace, "worker": worker,
+                                 "pipe": now - done.sent_at - worker},
                           taken_at=now)
         return Taken(chunk=planned)
 

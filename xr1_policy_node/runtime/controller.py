@@ -136,7 +136,7 @@ class Controller:
         """Executor role: a chunk from /xr1/action_chunk (solved by the worker, then spliced)."""
         if self.intake is None:
             return
-        why = self.intake.offer(chunk, self._episode_start)
+        why = self.intake.offer(chunk, self._episode_start, now)
         if why:
             self.book.event("bad_chunk", why, now)
 

@@ -36,7 +36,8 @@ class LatencyWindow:
 # Where a chunk's time goes, from the oldest camera frame of its observation to the first
 # command that uses it (their sum is the end-to-end latency):
 STAGES = (
-    "transport",  # camera stamp -> the frame reached the node (render, DDS)
+    "transport",  # camera stamp -> the frame reached the node (render, DDS); in the executor
+    # role: the chunk's DDS hop (taken by the inference node -> received here)
     "frame_wait",  # reached the node -> the observation was formed and sent (trigger wait)
     "worker",  # preprocess + inference + IK inside the worker
     "pipe",  # sent -> result taken, less the worker's time (IPC, the poll at the next tick)
