@@ -26,6 +26,10 @@ xr1_policy_node:
     control_priority: 50         # SCHED_FIFO of the wall-clock control thread; 0: normal
     worker_nice: 0               # 1..19: the inference worker yields the CPU (see NodeConfig)
     torch_threads: 1             # 0: one per core (torch default); see NodeConfig
+    device: "auto"               # auto (CUDA when torch sees a GPU) | cpu | cuda | cuda:N
+    dtype: ""                    # "": the checkpoint's | float32 | bfloat16 | float16
+    device: "auto"               # auto (CUDA when torch sees a GPU) | cpu | cuda | cuda:N
+    dtype: ""                    # "": the checkpoint's | float32 | bfloat16 | float16
     status_rate_hz: 5.0
     worker_start_timeout_s: 120.0
     inference_timeout_s: 10.0

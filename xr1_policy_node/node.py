@@ -63,7 +63,7 @@ def make_supervisor(cfg: NodeConfig, desc_path: str, slots: int = 1) -> WorkerSu
     spec = PolicySpec(robot_description=desc_path, checkpoint=resolve_path(cfg.checkpoint),
                       scripted=cfg.scripted_policy, extra_delay_s=cfg.inference_extra_delay_s,
                       solve_only=cfg.role == "executor", torch_threads=cfg.torch_threads,
-                      nice=cfg.worker_nice)
+                      nice=cfg.worker_nice, device=cfg.device, dtype=cfg.dtype)
     keys = () if cfg.role == "executor" else CAMERA_KEYS
 
     def factory():

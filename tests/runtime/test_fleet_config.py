@@ -39,3 +39,26 @@ def test_invalid_fleets_are_refused_naming_the_field(changes, why):
 def test_a_bad_robots_value_on_the_command_line_is_refused():
     with pytest.raises(SystemExit, match="robots"):
         load_config(parse_args(["--role", "fleet", "--set", "robots=robot1"]))
+
+
+def test_device_and_dtype_are_validated_and_a_missing_gpu_is_a_clear_load_error(tmp_path):
+    import torch
+
+    from xr1_policy_node.demo import make_tiny_checkpoint
+    from xr1_policy_node.kinematics.names import ROBOT_YAML
+    from xr1_policy_node.runtime.jobs import JobRunner, PolicySpec
+
+    for bad in ("gpu", "cuda:x", "CUDA"):
+        with pytest.raises(ValueError, match="device"):
+            NodeConfig(device=bad)
+    with pytest.raises(ValueError, match="dtype"):
+        NodeConfig(dtype="int8")
+    ckpt = make_tiny_checkpoint(str(tmp_path / "tiny"))
+    runner = JobRunner(PolicySpec(robot_description=str(ROBOT_YAML), checkpoint=ckpt,
+                                  device="auto", dtype="float32"))
+    want = "cuda" if torch.cuda.is_available() else "cpu"
+    assert runner._policy.model.device.type == want
+    if not torch.cuda.is_available():
+        with pytest.raises(RuntimeError, match="CUDA device"):
+            JobRunner(PolicySpec(robot_description=str(ROBOT_YAML), checkpoint=ckpt,
+                                 device="cuda:0"))

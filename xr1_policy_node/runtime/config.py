@@ -92,6 +92,12 @@ class NodeConfig:
     # on a 2-core machine shared with the control loop and the sim, 2 threads made the tiny
     # model's prefix 10-30x slower (OpenMP threads waiting on each other), 1 thread did not.
     torch_threads: int = 1
+    # Where the policy runs: "auto" (the first CUDA GPU if torch sees one, else the CPU),
+    # "cpu", "cuda" or "cuda:N". A GPU that is not there fails the load with a clear fault.
+    device: str = "auto"
+    # Weights dtype on that device: "" keeps the checkpoint's (the release: bfloat16), else
+    # float32 | bfloat16 | float16.
+    dtype: str = ""
     # SCHED_FIFO priority of the wall-clock control thread (1..99; 0: normal scheduling), as
     # ros2_control's update loop asks for. Needs CAP_SYS_NICE or an rtprio limit
     # (/etc/security/limits.conf); if refused the node warns and runs at normal priority.
@@ -160,6 +166,10 @@ class NodeConfig:
             raise bad("control_priority", "must be in 0..99 (0: normal scheduling)")
         if not 0 <= self.worker_nice <= 19:
             raise bad("worker_nice", "must be in 0..19")
+        if not re.fullmatch(r"auto|cpu|cuda(:\d+)?", self.device):
+            raise bad("device", "must be auto, cpu, cuda or cuda:N")
+        if self.dtype not in ("", "float32", "bfloat16", "float16"):
+            raise bad("dtype", "must be '', float32, bfloat16 or float16")
         if self.torch_threads < 0:
             raise bad("torch_threads", "must be >= 0 (0: torch's default)")
 

@@ -33,6 +33,9 @@ class PolicySpec:
     torch_threads: int = 1
     # Niceness the worker process adds to itself (process worker only).
     nice: int = 0
+    # torch device ("auto": CUDA when available) and weights dtype ("": the checkpoint's).
+    device: str = "auto"
+    dtype: str = ""
 
 
 @dataclass(frozen=True)
@@ -132,7 +135,8 @@ class JobRunner:
 
             if spec.torch_threads > 0:
                 torch.set_num_threads(spec.torch_threads)
-            self._policy = Policy.from_checkpoint(spec.checkpoint)
+            self._policy = Policy.from_checkpoint(spec.checkpoint, device=_torch_device(spec.device),
+                                                  dtype=spec.dtype or None)
             self.source = str(spec.checkpoint).rstrip("/").split("/")[-1] or "checkpoint"
             pc = self._policy.cfg
             if pc.action_dim != self.desc.action_layout.dim:
@@ -295,3 +299,18 @@ def _with_prefix(res: JobResult, prefix_length: int) -> JobResult:
     from dataclasses import replace
 
     return replace(res, prefix_length=prefix_length)
+
+
+def _torch_device(name: str) -> str:
+    """"auto" -> "cuda" when torch sees a GPU, else "cpu"; a GPU asked for but absent raises
+    (the worker reports it as checkpoint_load_failed with this message)."""
+    import torch
+
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name.startswith("cuda"):
+        index = int(name.partition(":")[2] or 0)
+        if not torch.cuda.is_available() or index >= torch.cuda.device_count():
+            raise RuntimeError(f"device {name!r}: torch sees {torch.cuda.device_count()} CUDA "
+                               "device(s); set device to auto or cpu")
+    return name
