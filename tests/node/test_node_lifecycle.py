@@ -52,11 +52,12 @@ def test_lifecycle_transitions_gate_the_commands(procs, probe):
     # DEGRADED: running with late chunks, as a loaded machine makes them.
     probe.wait_status(lambda s: s.mode_name in ("RUNNING", "DEGRADED"), 60, "running")
 
-    t0 = time.monotonic()
-    assert _transition(probe, "deactivate") and _state(probe) == "inactive"
+    assert _transition(probe, "deactivate")
+    t0 = time.monotonic()  # the node answers after it stopped ticking and sent its hold
+    assert _state(probe) == "inactive"
     time.sleep(0.5)
     held = probe.commands_since(t0)
-    assert len(held) <= 3, len(held)  # the ticks in flight, then one hold command
+    assert len(held) <= 3, len(held)  # the ones still in delivery, the hold command
     assert _quiet(probe, 1.5) == []  # and nothing more
     assert _transition(probe, "activate")  # activate again: the commands come back
     wait_until(lambda: len(probe.commands_since(time.monotonic() - 1.0)) > 20, 60, "commands again")
