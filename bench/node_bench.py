@@ -84,14 +84,6 @@ class _Probe:
         self.ctx.try_shutdown()
 
 
-def _start(args: list[str], log: Path) -> Child:
-    return Child(log.stem, args, log.parent)
-
-
-def _stop(p: Child) -> None:
-    p.stop()
-
-
 def _wait(pred, timeout: float) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -123,9 +115,9 @@ def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work:
     common = [PY, "-m", "xr1_policy_node", "--config", "config/node.yaml", "--checkpoint", ckpt,
               "--set", "use_sim_time=false", "--set", "time_base=receive",
               "--set", f"latency_window={window}"]
-    node = _start([*common, *[a for kv in sets for a in ("--set", kv)]], work / f"node_{name}.log")
+    node = Child(f"node_{name}", [*common, *[a for kv in sets for a in ("--set", kv)]], work)
     split = "role=executor" in sets
-    helper = _start([*common, *INFERENCE_NODE], work / f"inference_{name}.log") if split else None
+    helper = Child(f"inference_{name}", [*common, *INFERENCE_NODE], work) if split else None
     try:
         probe.status = None
         if not _wait(lambda: probe.status is not None and probe.status.commands_published > 50,
@@ -145,9 +137,9 @@ def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work:
             times = np.array(probe.cmd_times)
         d = probe.diag
     finally:
-        _stop(node)
+        node.stop()
         if helper is not None:
-            _stop(helper)
+            helper.stop()
     # Commands lost: published between two status messages (the node's own counter) minus
     # those the probe received between their arrivals (+-1 for ordering at the edges).
     published = s1.commands_published - s0.commands_published
@@ -190,14 +182,14 @@ def run() -> dict:
 
     make_tiny_checkpoint(ckpt)
     probe = _Probe()
-    bridge = _start([PY, "-m", "sim_bridge", "--config", "config/sim.yaml", "--ros-args", "-p",
-                     "publish_instruction:=false"], work / "bridge.log")
+    bridge = Child("bridge", [PY, "-m", "sim_bridge", "--config", "config/sim.yaml",
+                              "--ros-args", "-p", "publish_instruction:=false"], work)
     out: dict = {"window_s": WINDOW_S}
     try:
         for name, instruct, sets in CASES:
             out.update(_run_case(name, ckpt, sets, instruct, work, probe))
     finally:
-        _stop(bridge)
+        bridge.stop()
         probe.close()
     base = out.get("idle.control_period_p99_ms", float("nan"))
     names = [c[0] for c in CASES]

@@ -140,6 +140,10 @@ class Controller:
         if why:
             self.book.event("bad_chunk", why, now)
 
+    @property
+    def commands_published(self) -> int:
+        return self.executor.commands_published
+
     def apply_config(self, cfg: NodeConfig) -> None:
         """Live parameters (dry_run, degrade_policy, trigger_remaining, max_prefix_steps,
         min_chunk_clock_scale), between two ticks; the stages read them from here on."""
@@ -326,7 +330,7 @@ class Controller:
             chunk_id=ch.chunk_id if ch else 0, chunk_step=max(0, s.index()) if ch else 0,
             chunks_received=self.intake.received if self.intake else loop.answers,
             chunks_dropped=dropped, actions_dropped=s.actions_dropped,
-            commands_published=self.executor.commands_published,
+            commands_published=self.commands_published,
             clamps_total=self.motion.clamps_total,
             preprocess_latency_p50=pre.percentile(50), preprocess_latency_p99=pre.percentile(99),
             inference_latency_p50=inf.percentile(50), inference_latency_p99=inf.percentile(99),

@@ -112,22 +112,28 @@ class InferenceLoop:
             self._partial = 0 if res.complete else chunk.chunk_id
         return Taken(chunk=chunk)
 
+    def _latency_steps(self, step_dt: float) -> int | None:
+        """Chunk steps that pass while a request is in flight (the recent latency, on the chunk
+        clock); None before the first answer."""
+        est = self.lat_obs_chunk.recent_max(3)
+        if not math.isfinite(est):
+            return None
+        return math.ceil(est * self.scale / step_dt - 1e-6)
+
     def _plan_first(self) -> int:
         """Steps of the plan to solve before answering: those due by the time the answer is
-        expected (the recent latency), plus plan_ahead_steps; 0 (all) without an estimate."""
-        est = self.lat_obs_chunk.recent_max(3)
-        if self.cfg.plan_ahead_steps == 0 or not math.isfinite(est):
+        expected, plus plan_ahead_steps; 0 (all) without an estimate or without IK."""
+        steps = self._latency_steps(self.cfg.step_dt)
+        if not self.solve_ik or self.cfg.plan_ahead_steps == 0 or steps is None:
             return 0
-        return math.ceil(est * self.scale / self.cfg.step_dt) + self.cfg.plan_ahead_steps
+        return steps + self.cfg.plan_ahead_steps
 
     def _prefix_steps(self, step_dt: float) -> int:
         budget = self.prefix_budget()
         if budget == 0:
             return 0  # prefix conditioning off
-        est = self.lat_obs_chunk.recent_max(3)
-        if not math.isfinite(est):
-            return budget
-        return max(1, min(budget, math.ceil(est * self.scale / step_dt - 1e-6)))
+        steps = self._latency_steps(step_dt)
+        return budget if steps is None else max(1, min(budget, steps))
 
     def _update_degradation(self) -> None:
         est = self.lat_obs_chunk.recent_max(3)
