@@ -28,8 +28,6 @@ xr1_policy_node:
     torch_threads: 1             # 0: one per core (torch default); see NodeConfig
     device: "auto"               # auto (CUDA when torch sees a GPU) | cpu | cuda | cuda:N
     dtype: ""                    # "": the checkpoint's | float32 | bfloat16 | float16
-    device: "auto"               # auto (CUDA when torch sees a GPU) | cpu | cuda | cuda:N
-    dtype: ""                    # "": the checkpoint's | float32 | bfloat16 | float16
     status_rate_hz: 5.0
     worker_start_timeout_s: 120.0
     inference_timeout_s: 10.0

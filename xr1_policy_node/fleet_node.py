@@ -188,8 +188,7 @@ class FleetNode(LifecycleNode):
             self.front.collect()  # results first: a robot with its chunk may ask again now
             for r in self.robots:
                 r.ctl.tick(now)
-                out.append((r, r.ctl.published_chunks))
-                r.ctl.published_chunks = []
+                out.append((r, r.ctl.take_published()))
             self.front.send_due()
         for r, chunks in out:
             for ch in chunks:

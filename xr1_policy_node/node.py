@@ -337,7 +337,7 @@ class PolicyNode(LifecycleNode):
             if self.ctl is None:  # not configured
                 return
             cmd = self.ctl.tick(now)
-            chunks, self.ctl.published_chunks = self.ctl.published_chunks, []
+            chunks = self.ctl.take_published()
         if cmd is not None:
             self._publish_command(cmd)
         if chunks:

@@ -89,8 +89,7 @@ class Fleet:
                     for k in CAMERA_KEYS:
                         r.ctl.on_image(k, IMG, t, t)
                 r.ctl.tick(t)
-                r.chunks += [(t, c) for c in r.ctl.published_chunks]
-                r.ctl.published_chunks = []
+                r.chunks += [(t, c) for c in r.ctl.take_published()]
             self.front.send_due()
             self.ticks += 1
             self.clock.t = round(t + DT, 9)

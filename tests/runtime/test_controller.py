@@ -401,7 +401,7 @@ def test_inference_role_runs_no_ik_and_commands_nothing(rig_factory):
     sent = rig.sup.worker.submitted
     assert len(sent) >= 4 and not any(r.solve_ik for r in sent)
     assert any(r.prefix_actions is not None for r in sent[1:])
-    chunks = rig.ctl.published_chunks
+    chunks = rig.ctl.take_published()
     assert len(chunks) >= 4 and all(not c.planned for c in chunks)
     assert [c.chunk_id for c in chunks] == list(range(1, len(chunks) + 1))
     assert rig.mode() == Mode.RUNNING and rig.ctl.status(rig.now()).clamps_total == 0

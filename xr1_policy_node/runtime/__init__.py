@@ -6,7 +6,8 @@
   memory; a thread variant for comparison), restarted when it dies or hangs.
 - scheduler.py: chunk clock, timestamp alignment of arriving chunks, splicing, prefix freeze.
 - motion.py: ruckig smoothing (kinematics.Smoother / BaseSmoother) + kinematics.SafetyGuard.
-- controller.py: one non-blocking tick per control period: modes, episodes, XR-0 triggering
-  with the committed prefix, degradation, e-stop, watchdog, faults, status.
+- controller.py: one non-blocking tick per control period; it only wires the stages of a role
+  (inference_loop / chunk_intake -> chunk_flow -> scheduler -> executor, with episode, faults,
+  tick_clock, status_report; docs/ARCHITECTURE.md has the table).
 - scripted_policy.py: scripted stand-in policies for tests and benchmarks.
 """

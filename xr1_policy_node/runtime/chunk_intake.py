@@ -13,13 +13,19 @@ from xr1_policy_node.runtime.chunk import Chunk
 from xr1_policy_node.runtime.inference_loop import Taken
 from xr1_policy_node.runtime.jobs import JobResult, SolveRequest
 from xr1_policy_node.runtime.requests import RequestTracker
+from xr1_policy_node.runtime.stats import LatencyWindow
 
 
 class ChunkIntake:
-    def __init__(self, requests: RequestTracker, layout_version: str, action_dim: int) -> None:
+    def __init__(self, requests: RequestTracker, layout_version: str, action_dim: int,
+                 latency_window: int = 200) -> None:
         self.requests = requests
         self.layout_version = layout_version
         self.action_dim = action_dim
+        self.lat_obs_chunk = LatencyWindow(latency_window)  # chunk stamp -> solved here
+        self.scale = 1.0  # the chunk clock runs at the inference node's pace
+        self.over_budget = False  # the inference node judges its own latency
+        self.lat_pre = self.lat_inf = LatencyWindow(1)  # timed by the inference node: NaN
         self.received = 0
         self.dropped = 0  # chunks that never reached the scheduler
         self._pending: Chunk | None = None
@@ -68,6 +74,7 @@ class ChunkIntake:
                           trace={**done.chunk.trace, "worker": worker,
                                  "pipe": now - done.sent_at - worker},
                           taken_at=now)
+        self.lat_obs_chunk.add(now - planned.stamp)
         return Taken(chunk=planned)
 
     def forget(self) -> None:

@@ -43,7 +43,8 @@ class InferenceLoop:
                                                           LatencyWindow(w))
         self.scale = 1.0  # chunk clock scale (< 1: degraded, slowed down)
         self.over_budget = False  # the recent latency exceeds what the prefix covers
-        self.answers = 0  # results received (chunks_received of the status)
+        self.received = 0  # results received (chunks_received of the status)
+        self.dropped = 0  # the loop hands every chunk on (the scheduler counts its drops)
         self._seq = 0
         self._partial = 0  # id of the chunk whose plan is still incomplete
 
@@ -89,7 +90,7 @@ class InferenceLoop:
             if res.error:
                 return Taken(error=res.error, detail=res.detail)
             return Taken(rest=res, rest_of=partial)
-        self.answers += 1
+        self.received += 1
         if res.error:
             return Taken(error=res.error, detail=res.detail)
         if "preprocess" in res.timings:
