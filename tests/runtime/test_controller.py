@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,10 +27,12 @@ from xr1_policy_node.runtime.observation import CAMERA_KEYS
 from xr1_policy_node.runtime.supervisor import WorkerSupervisor
 from xr1_policy_node.runtime.worker import ProcessWorker, ThreadWorker
 
+ROOT = Path(__file__).resolve().parents[2]
 DESC = RobotDescription.load(ROBOT_YAML)
 LIM = DESC.limits.select(list(DESC.position_joints))
 PIDX = DESC.indices(DESC.position_joints)
 IMG = np.zeros((32, 32, 3), np.uint8)
+CHECKPOINT = ROOT / "checkpoints/xr1-small"
 
 
 class Rig:
@@ -38,11 +41,15 @@ class Rig:
     worker "inline" (default): fake time, answers after `latency` + inference_extra_delay_s;
     "thread" / "process": the real workers, in real time."""
 
-    def __init__(self, scripted="wave", worker="inline", latency=0.04, **cfg_changes) -> None:
+    def __init__(self, scripted="wave", worker="inline", latency=0.04, checkpoint="",
+                 **cfg_changes) -> None:
         self.fake = worker == "inline"
-        self.cfg = NodeConfig(scripted_policy=scripted, image_width=32, image_height=32,
-                              worker="thread" if self.fake else worker, **cfg_changes)
+        scripted = "" if checkpoint else scripted
+        self.cfg = NodeConfig(scripted_policy=scripted, checkpoint=checkpoint, image_width=32,
+                              image_height=32, worker="thread" if self.fake else worker,
+                              **cfg_changes)
         spec = PolicySpec(robot_description=str(ROBOT_YAML), scripted=scripted,
+                          checkpoint=checkpoint,
                           extra_delay_s=0.0 if self.fake else self.cfg.inference_extra_delay_s)
         delay = latency + self.cfg.inference_extra_delay_s
         factory = {"inline": lambda: InlineWorker(spec, self.now, delay),
@@ -504,3 +511,23 @@ def test_job_runner_plan_in_two_parts_equals_the_whole_plan():
     assert rest.complete and rest.first_row == 7 and rest.request_id == 2
     assert np.allclose(np.concatenate([first.positions, rest.positions]), whole.positions)
     assert runner.finish() is None
+
+
+@pytest.mark.parametrize("instruction", ["put the blue cube in the bin",  # not in the scene
+                                         "put the cube in the bin",  # no colour
+                                         "dance"])  # no task the policy knows
+def test_instructions_naming_no_scene_cube_command_nothing_out_of_limits(rig_factory,
+                                                                         instruction):
+    """#15's bad input: the trained checkpoint, served, with an instruction naming a colour
+    that is not in the scene, none, or no task. Whatever the policy then does, every command
+    is finite, within the position and velocity limits and continuous; the node keeps
+    running (no fault: such an instruction is valid input, the policy's answer bounded)."""
+    rig = rig_factory(checkpoint=str(CHECKPOINT), latency=0.15)
+    rig.ctl.on_instruction(instruction.encode(), rig.now())
+    rig.run(4.0)
+    assert rig.ctl.status(rig.now()).chunks_received >= 3
+    assert len(rig.log) > 300
+    _check_continuous(rig.log)
+    pos = np.array([c.positions[PIDX] for _, c in rig.log])
+    assert np.all(pos >= LIM.lower - 1e-9) and np.all(pos <= LIM.upper + 1e-9)
+    assert rig.mode() in (Mode.RUNNING, Mode.DEGRADED), rig.ctl.faults(rig.now())
