@@ -1,6 +1,6 @@
 """BatchFront (the fleet role, no ROS): several inference-role Controllers share one worker.
 
-On a fake clock with the synchronous InlineWorker (runtime_fakes.py) behind a real
+On a fake clock with the synchronous InlineWorker (runtime/inline_worker.py) behind a real
 WorkerSupervisor, the real scripted policy and JobRunner.infer_batch: batching, the window,
 robots that drop out, starvation and a NaN that faults only its own robot, deterministically.
 """
@@ -12,13 +12,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from runtime_fakes import InlineWorker
 
 from xr1_policy_node.kinematics import RobotDescription
 from xr1_policy_node.kinematics.names import ROBOT_YAML
 from xr1_policy_node.runtime.batch_worker import BatchFront
 from xr1_policy_node.runtime.config import NodeConfig
 from xr1_policy_node.runtime.controller import Controller
+from xr1_policy_node.runtime.inline_worker import InlineWorker
 from xr1_policy_node.runtime.jobs import BatchRequest, InferRequest, JobRunner, PolicySpec
 from xr1_policy_node.runtime.modes import Mode
 from xr1_policy_node.runtime.motion import MotionStage

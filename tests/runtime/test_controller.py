@@ -1,8 +1,9 @@
 """Controller (no ROS): a scripted policy, real kinematics, a perfect robot, on a fake clock.
 
 The loop ticks at 100 Hz of fake time with a synchronous worker that answers after a set
-latency (runtime_fakes.InlineWorker), feeding back each command as the next joint state, as a
-position-controlled robot would: nothing sleeps, and machine load cannot change the outcome.
+latency (xr1_policy_node.runtime.inline_worker), feeding back each command as the next joint
+state, as a position-controlled robot would: nothing sleeps, and machine load cannot change
+the outcome.
 One test keeps the real process worker (a killed child) and runs in real time.
 """
 
@@ -14,12 +15,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from runtime_fakes import InlineWorker
 
 from xr1_policy_node.kinematics import RobotDescription
 from xr1_policy_node.kinematics.names import ROBOT_YAML
 from xr1_policy_node.runtime.config import NodeConfig
 from xr1_policy_node.runtime.controller import Controller
+from xr1_policy_node.runtime.inline_worker import InlineWorker
 from xr1_policy_node.runtime.jobs import PolicySpec
 from xr1_policy_node.runtime.modes import Mode
 from xr1_policy_node.runtime.motion import MotionStage

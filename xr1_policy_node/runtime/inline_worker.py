@@ -1,8 +1,10 @@
-"""A synchronous worker on a fake clock, so controller tests neither sleep nor race.
+"""A synchronous worker on a given clock: the controller's tests (fake time) and the lock-step
+evaluation (sim time) use it, so neither sleeps, races nor depends on machine load.
 
-InlineWorker runs the real JobRunner (real scripted policy, real IK) inside poll(): a request
-submitted at fake time t is answered by the first poll at or after t + latency. It also
-serves BatchRequests (the fleet role's), with JobRunner.infer_batch.
+InlineWorker runs the real JobRunner (the real policy or a scripted one, real IK) inside
+poll(): a request submitted at clock time t is answered by the first poll at or after
+t + latency, however long the computation took in wall time. It also serves BatchRequests
+(the fleet role's), with JobRunner.infer_batch.
 """
 
 from __future__ import annotations

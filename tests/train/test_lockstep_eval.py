@@ -1,0 +1,55 @@
+"""The lock-step evaluator: the node's runtime and the sim on one clock (eval/lockstep.py)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from xr1_policy_node.eval.lockstep import (
+    LockstepOptions,
+    checkpoint_with_noise,
+    evaluate,
+    jerk_figures,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+CKPT = ROOT / "checkpoints/xr1-small"
+
+
+def test_jerk_of_a_cubic_is_its_third_derivative():
+    dt = 0.01
+    t = np.arange(50)[:, None] * dt
+    pos = np.hstack([2.0 * t ** 3, 0.5 * t])  # jerk 12 and 0 rad/s^3
+    rms, at_splice = jerk_figures(pos, [10, 20], dt)
+    assert at_splice == pytest.approx(12.0, rel=1e-6)
+    assert rms == pytest.approx(np.sqrt((12.0 ** 2) / 2), rel=1e-6)
+    step = pos.copy()
+    step[30:, 1] += 0.01  # a 1 cm jump at tick 30: the splice there shows it
+    assert jerk_figures(step, [30], dt)[1] > 1e3 * at_splice
+
+
+def test_noise_override_is_a_copy_and_leaves_the_checkpoint_alone():
+    before = json.loads((CKPT / "config.json").read_text())["config"]["noise_scale"]
+    with checkpoint_with_noise(str(CKPT), 0.25) as ckpt:
+        assert json.loads((Path(ckpt) / "config.json").read_text())["config"]["noise_scale"] == 0.25
+        assert (Path(ckpt) / "model.safetensors").resolve() == (CKPT / "model.safetensors").resolve()
+    assert not Path(ckpt).exists()
+    assert json.loads((CKPT / "config.json").read_text())["config"]["noise_scale"] == before
+    with checkpoint_with_noise(str(CKPT), None) as same:
+        assert same == str(CKPT)
+
+
+@pytest.mark.slow
+def test_committed_checkpoint_completes_an_episode_in_lock_step():
+    """The committed checkpoint on its two-slot task, 0.1 s modelled latency: seed 0 succeeds
+    (its node evaluation succeeds on it too) with every milestone, chunks spliced throughout."""
+    opt = LockstepOptions(str(CKPT), sim_config="checkpoints/sim_small.yaml",
+                          node_config="checkpoints/node_small.yaml", seeds=(0,), latency_s=0.1)
+    [o] = evaluate(opt, progress=lambda _: None)
+    assert o.success, o
+    assert all(o.milestones.values())
+    assert o.chunks >= 5 and np.isfinite(o.jerk_rms)
+    assert o.instruction == f"put the {o.target} cube in the bin"
