@@ -10,8 +10,8 @@ A params file is the standard ROS 2 one (what `--ros-args --params-file` takes):
         topics.left: /cam/left  # ... or dotted names, as ROS allows
 
 Describe it with frozen dataclasses (field types: bool, int, float, str, tuple[T, ...] of
-those, or another such dataclass; `metadata={"help": ...}` becomes the parameter
-description; `__post_init__` may validate further)::
+those, or another such dataclass; `metadata={"help": ...}`, else the comment beside or
+above the field, becomes the parameter description; `__post_init__` may validate further)::
 
     @dataclass(frozen=True)
     class Topics:
@@ -25,6 +25,7 @@ description; `__post_init__` may validate further)::
 
     params = load_params("config/node.yaml", "xr1_policy_node", NodeParams)
     params = declare_params(node, params)  # in the node: `-p topics.ego:=/x` overrides apply
+    # live={"control_rate_hz"}: that one may change while the node runs, the rest read-only
 
 Keys missing from the file take the dataclass default (a field without a default is
 required). An unknown key, a wrong type, a missing file, bad YAML or a missing node section
@@ -38,10 +39,13 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any, TypeVar
 
 import yaml
+
+from xr1_msgs_py.docs_tables import field_comments
 
 T = TypeVar("T")
 _SCALARS = (bool, int, float, str)
@@ -183,46 +187,90 @@ def load_params(path: str | Path, node_name: str, cls: type[T]) -> T:
     return from_dict(cls, merged, str(path))
 
 
+def _descriptions(cls: type) -> dict[str, str]:
+    """Field name -> `metadata["help"]`, else the field's comment in the source."""
+    try:
+        comments = field_comments(cls)
+    except (OSError, TypeError):  # no source to read (a class made at run time)
+        comments = {}
+    return {f.name: f.metadata.get("help", comments.get(f.name, "")) for f in dataclasses.fields(cls)}
+
+
 def _leaves(obj: Any, prefix: str = "") -> list[tuple[str, Any, Any, str]]:
-    """(dotted name, type, value, help) of every scalar / list field, depth first."""
+    """(dotted name, type, value, description) of every scalar / list field, depth first."""
     out = []
-    hints = _hints(type(obj))
+    hints, descriptions = _hints(type(obj)), _descriptions(type(obj))
     for f in dataclasses.fields(obj):
         tp, value = hints[f.name], getattr(obj, f.name)
         if dataclasses.is_dataclass(tp):
             out += _leaves(value, f"{prefix}{f.name}.")
         else:
-            out.append((prefix + f.name, tp, value, f.metadata.get("help", "")))
+            out.append((prefix + f.name, tp, value, descriptions[f.name]))
     return out
 
 
-def declare_params(node: Any, params: T) -> T:
+def declare_params(node: Any, params: T, live: Collection[str] | None = None) -> T:
     """Declare every field of `params` as a typed ROS parameter of `node`, read them back.
 
     Values in `params` are the defaults; parameter overrides given to the node (`--ros-args
     -p key:=value`, `--params-file`) win. Returns a new instance of the same dataclass,
     checked like a file. Names are dotted ("topics.ego").
+
+    `live`: the names that may change while the node runs (its set-parameters callback
+    applies them); every other parameter is declared read-only, so rclpy refuses to change it
+    and says why. None: none is read-only.
+
+    A parameter the node has already (rclpy's own use_sim_time) keeps rclpy's descriptor and
+    takes the value in `params` unless the command line gave it one.
     """
-    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.exceptions import InvalidParameterTypeException
     from rclpy.parameter import Parameter
 
     ros_types = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
                  float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
     where = f"ROS parameters of node '{node.get_name()}'"
+    given = getattr(node, "_parameter_overrides", {})  # rclpy's, from --ros-args
     values: dict[str, Any] = {}
-    for name, tp, value, help_text in _leaves(params):
+    for name, tp, value, description in _leaves(params):
+        value = _coerce(value, tp, f"{type(params).__name__} defaults", name)  # 100 -> 100.0
         if _is_tuple(tp):
             ptype = Parameter.Type[ros_types[typing.get_args(tp)[0]].name + "_ARRAY"]
+            value = list(value)
         else:
             ptype = ros_types[tp]
-        descriptor = ParameterDescriptor(name=name, type=ptype.value, description=help_text)
-        # An empty list has no type of its own: declare by type, unset unless overridden.
-        default = ptype if _is_tuple(tp) and not value else (list(value) if _is_tuple(tp) else value)
         try:
-            param = node.declare_parameter(name, default, descriptor)
+            if node.has_parameter(name):
+                if name not in given:
+                    result = node.set_parameters([Parameter(name, ptype, value)])[0]
+                    if not result.successful:
+                        raise ParamsError(f"{where}: key '{name}': {result.reason}")
+                param = node.get_parameter(name)
+            else:
+                read_only = live is not None and name not in live
+                param = _declare_one(node, name, ptype, value, description, read_only)
         except InvalidParameterTypeException as e:
             hint = " (write a float with a decimal point, e.g. 30.0)" if tp is float else ""
             raise ParamsError(f"{where}: key '{name}': expected {_type_name(tp)}{hint}: {e}") from None
-        values[name] = value if param.type_ == Parameter.Type.NOT_SET else param.value
+        values[name] = param.value
     return from_dict(type(params), values, where)
+
+
+def _declare_one(node: Any, name: str, ptype: Any, value: Any, description: str,
+                 read_only: bool) -> Any:
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.parameter import Parameter
+
+    descriptor = ParameterDescriptor(name=name, type=ptype.value, description=description,
+                                     read_only=read_only)
+    if not isinstance(value, list) or value:
+        return node.declare_parameter(name, value, descriptor)
+    # An empty list has no type of its own (rclpy would make it a byte array): declare it by
+    # type, set it to [] unless overridden (an unset parameter makes get_parameters answer
+    # nothing, so `param dump` fails), then make it read-only as described (a read-only one
+    # could not be set).
+    param = node.declare_parameter(name, ptype, ParameterDescriptor(name=name,
+                                                                    description=description))
+    if param.type_ == Parameter.Type.NOT_SET:
+        node.set_parameters([Parameter(name, ptype, [])])
+    node.set_descriptor(name, descriptor)
+    return node.get_parameter(name)

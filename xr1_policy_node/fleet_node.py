@@ -28,11 +28,12 @@ from std_srvs.srv import Trigger
 from xr1_msgs.msg import ActionChunk, PolicyStatus
 
 from xr1_msgs_py import qos, topics
+from xr1_msgs_py.params import declare_params
 from xr1_msgs_py.stamps import stamp_to_sec
 from xr1_policy_node.node import (
+    LIVE_PARAMETERS,
     NODE_NAME,
     ControllerInputs,
-    _declare,
     chunk_message,
     diagnostics_msg,
     log_status_change,
@@ -93,7 +94,7 @@ class FleetNode(LifecycleNode):
         super().__init__(node_name)
         from xr1_policy_node.kinematics import RobotDescription
 
-        self.cfg = cfg = _declare(self, cfg)
+        self.cfg = cfg = declare_params(self, cfg, live=LIVE_PARAMETERS)
         if cfg.role != "fleet":
             raise ValueError(f"FleetNode serves the fleet role, not {cfg.role!r}")
         self.add_on_set_parameters_callback(self._on_set_parameters)

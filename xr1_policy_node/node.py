@@ -17,7 +17,7 @@ import numpy as np
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
@@ -35,6 +35,7 @@ from xr1_msgs_py.chunk import ActionChunkData, chunk_to_msg, msg_to_chunk
 from xr1_msgs_py.errors import MessageError
 from xr1_msgs_py.image import image_to_numpy
 from xr1_msgs_py.joint_state import JointArrays, joint_state_to_numpy
+from xr1_msgs_py.params import declare_params
 from xr1_msgs_py.stamps import sec_to_stamp, stamp_to_sec
 from xr1_policy_node.paths import resolve_path
 from xr1_policy_node.runtime.chunk import Chunk
@@ -85,7 +86,7 @@ class PolicyNode(LifecycleNode):
         super().__init__(node_name)
         from xr1_policy_node.kinematics import RobotDescription
 
-        self.cfg = cfg = _declare(self, cfg)
+        self.cfg = cfg = declare_params(self, cfg, live=LIVE_PARAMETERS)
         if cfg.role == "fleet":  # set by a ROS parameter: the fleet is a node of its own
             raise ValueError("role fleet: give it to --role or in the --config file")
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -611,50 +612,3 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         return "nan" if math.isnan(v) else f"{v:.6g}"
     return str(v)
-
-
-def _declare_string_array(node: Node, name: str, default: tuple[str, ...],
-                          desc: ParameterDescriptor) -> tuple[str, ...]:
-    """A string-array parameter (robots). An empty list has no type of its own (rclpy would
-    make it a byte array): declare it by type, set it to [] unless overridden (an unset
-    parameter makes get_parameters answer nothing, so `param dump` fails), then make it
-    read-only as described."""
-    kind = Parameter.Type.STRING_ARRAY
-    value = node.declare_parameter(name, list(default) or kind,
-                                   ParameterDescriptor(description=desc.description)).value
-    if value is None:
-        node.set_parameters([Parameter(name, kind, [])])
-        value = []
-    node.set_descriptor(name, ParameterDescriptor(description=desc.description,
-                                                  read_only=desc.read_only, type=kind.value))
-    return tuple(value)
-
-
-def _declare(node: Node, cfg: NodeConfig) -> NodeConfig:
-    """Declare every config field as a typed ROS parameter, described by its dataclass comment
-    and read-only unless it can change live. The config (--config file, --set) gives the
-    defaults; the command line (-p key:=value, --params-file) wins, as in every ROS node.
-    use_sim_time is rclpy's own (declared by Node itself): the config's value applies only
-    where the command line did not set it."""
-    from xr1_msgs_py.docs_tables import field_comments
-
-    comments = field_comments(NodeConfig)
-    given = getattr(node, "_parameter_overrides", {})  # from --ros-args (-p, --params-file)
-    if "use_sim_time" not in given:
-        node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, cfg.use_sim_time)])
-    values = {"use_sim_time": bool(node.get_parameter("use_sim_time").value)}
-    for f in dataclasses.fields(cfg):
-        if f.name == "use_sim_time":
-            continue
-        default = getattr(cfg, f.name)
-        desc = ParameterDescriptor(description=comments.get(f.name, ""),
-                                   read_only=f.name not in LIVE_PARAMETERS)
-        if isinstance(default, tuple):
-            values[f.name] = _declare_string_array(node, f.name, default, desc)
-            continue
-        value = node.declare_parameter(f.name, default, desc).value
-        values[f.name] = float(value) if isinstance(default, float) else value
-    try:
-        return dataclasses.replace(cfg, **values)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"parameters from the command line: {e}") from e

@@ -19,13 +19,14 @@ def test_robots_parameter_is_a_read_only_string_array(cfg, ros_args, robots):
     import rclpy
     from rclpy.parameter import Parameter
 
-    from xr1_policy_node.node import _declare
+    from xr1_msgs_py.params import declare_params
+    from xr1_policy_node.node import LIVE_PARAMETERS
 
     ctx = rclpy.Context()
     rclpy.init(args=["test", "--ros-args", *ros_args], context=ctx)
     try:
         node = rclpy.create_node("xr1_fleet_params_test", context=ctx)
-        got = _declare(node, cfg)
+        got = declare_params(node, cfg, live=LIVE_PARAMETERS)
         assert got.robots == robots
         names = [f.name for f in dataclasses.fields(NodeConfig)]
         assert len(node.get_parameters(names)) == len(names)  # none unset
