@@ -18,10 +18,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from sim_bridge.config import SimConfig  # noqa: E402
 from sim_bridge.render import CameraRenderer  # noqa: E402
-from sim_bridge.robot import CAMERAS  # noqa: E402
 from sim_bridge.sim import SimCore  # noqa: E402
-
-CAMS = {k: cam for k, (cam, _) in CAMERAS.items()}
+from xr1_policy_node.kinematics.names import CAMERAS  # noqa: E402
 
 
 def _rtf(sim: SimCore, seconds: float, renderer: CameraRenderer | None, rate: float) -> float:
@@ -46,7 +44,7 @@ def _rtf_threaded(sim: SimCore, seconds: float, rate: float) -> tuple[float, int
     """
     from sim_bridge.render import RenderThread
 
-    thread = RenderThread(sim.model, 224, 224, CAMS, lambda snap, images: None)
+    thread = RenderThread(sim.model, 224, 224, CAMERAS, lambda snap, images: None)
     thread.start()
     sim.reset()
     next_frame = sim.time
@@ -64,7 +62,7 @@ def _rtf_threaded(sim: SimCore, seconds: float, rate: float) -> tuple[float, int
 
 def _render_ms(sim: SimCore, width: int, height: int, frames: int) -> tuple[float, float]:
     """(ms per single-camera frame, ms per three-camera set)."""
-    renderer = CameraRenderer(sim.model, width, height, CAMS)
+    renderer = CameraRenderer(sim.model, width, height, CAMERAS)
     snap = sim.snapshot()
     renderer.render(snap)  # warm up (GL buffers)
     t0 = time.perf_counter()
@@ -81,7 +79,7 @@ def run() -> dict:
                               "physics_timestep_s": sim.cfg.physics_timestep,
                               "control_rate_hz": sim.cfg.control_rate_hz}
     res["rtf_physics_only"] = _rtf(sim, 20.0, None, 0)
-    renderer = CameraRenderer(sim.model, 224, 224, CAMS)
+    renderer = CameraRenderer(sim.model, 224, 224, CAMERAS)
     for rate in (15, 30):
         res[f"rtf_3cams_224_{rate}hz"] = _rtf(sim, 6.0, renderer, rate)
     renderer.close()

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_bridge.expert_plan import EEPose, ExpertParams, Waypoint, plan_pick_place, sample_plan
-from sim_bridge.robot import EE_SITES
 from sim_bridge.sim import SimCore
+from xr1_policy_node.kinematics.names import EE_SITES
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,6 @@ from sim_bridge.commands import TrajectoryPoint
 from sim_bridge.config import NODE_NAME, SimConfig
 from sim_bridge.pacing import Pacer
 from sim_bridge.render import RenderThread
-from sim_bridge.robot import CAMERAS
 from sim_bridge.sim import SimCore, Snapshot
 from xr1_msgs_py import (
     CLOCK_QOS,
@@ -48,6 +47,7 @@ from xr1_msgs_py import (
     sec_to_stamp,
     stamp_to_sec,
 )
+from xr1_policy_node.kinematics.names import CAMERA_FRAME_IDS, CAMERAS
 
 
 def trajectory_points(msg: JointTrajectory) -> list[TrajectoryPoint]:
@@ -85,7 +85,7 @@ class SimBridgeNode(Node):
                   "right_wrist": cfg.right_wrist_camera_topic}
         self.robot_state = self._robot_state(cfg, topics) if cfg.robot_state_enabled else None
         self._next_tf = -math.inf
-        self._frame_ids = {k: cfg.frame_prefix + frame for k, (_, frame) in CAMERAS.items()}
+        self._frame_ids = {k: cfg.frame_prefix + frame for k, frame in CAMERA_FRAME_IDS.items()}
         self.pub_images = {}
         self.renderer: RenderThread | None = None
         if cfg.cameras_enabled:
@@ -93,7 +93,7 @@ class SimBridgeNode(Node):
                                for k, t in topics.items()}
             self.renderer = RenderThread(
                 self.sim.model, cfg.camera_width, cfg.camera_height,
-                {k: cam for k, (cam, _) in CAMERAS.items()}, self._publish_images)
+                CAMERAS, self._publish_images)
             self.renderer.start()
 
         self.create_subscription(JointTrajectory, cfg.trajectory_topic, self._on_trajectory,
@@ -136,7 +136,7 @@ class SimBridgeNode(Node):
 
         # the URDF of the robot inside the compiled scene: the MJCF the physics runs
         urdf = robot_urdf(RobotDescription.load(cfg.resolve(cfg.robot_yaml)), self.sim.model)
-        cameras = ({k: (cam, frame, topics[k]) for k, (cam, frame) in CAMERAS.items()}
+        cameras = ({k: (cam, CAMERA_FRAME_IDS[k], topics[k]) for k, cam in CAMERAS.items()}
                    if cfg.cameras_enabled else {})
         return RobotStatePublisher(
             self, self.sim.model, urdf, frame_prefix=cfg.frame_prefix,

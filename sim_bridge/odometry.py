@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sim_bridge.robot import BASE_JOINTS
 from sim_bridge.tf_tree import matrix_to_quat_xyzw
+from xr1_policy_node.kinematics.names import BASE_JOINTS
 
 
 @dataclass(frozen=True)

@@ -8,21 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
-if TYPE_CHECKING:
-    from xr1_policy_node.kinematics.description import RobotDescription
-
-BASE_JOINTS = ("base_x", "base_y", "base_yaw")
-CAMERAS = {  # camera key -> (MJCF camera name, image frame_id)
-    "ego": ("ego_camera", "ego_camera_optical_frame"),
-    "left_wrist": ("left_wrist_camera", "left_wrist_camera_optical_frame"),
-    "right_wrist": ("right_wrist_camera", "right_wrist_camera_optical_frame"),
-}
-EE_SITES = {"left": "left_ee", "right": "right_ee"}
+from xr1_policy_node.kinematics.description import RobotDescription
+from xr1_policy_node.kinematics.names import BASE_JOINTS
 
 
 @dataclass(frozen=True)
@@ -41,9 +32,6 @@ class RobotSpec:
     def load(cls, robot_yaml: Path) -> RobotSpec:
         """robot.yaml read by the one parser, RobotDescription.load (it cross-checks the MJCF;
         a missing file or a bad key raises DescriptionError naming the file and the key)."""
-        # local import: the kinematics package loads Pinocchio and ruckig, needed only here
-        from xr1_policy_node.kinematics.description import RobotDescription
-
         return cls.from_description(RobotDescription.load(robot_yaml))
 
     @classmethod

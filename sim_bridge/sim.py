@@ -24,9 +24,10 @@ from sim_bridge.commands import (
 )
 from sim_bridge.config import SimConfig
 from sim_bridge.follower import TrajectoryFollower
-from sim_bridge.robot import BASE_JOINTS, RobotIndex, RobotSpec
+from sim_bridge.robot import RobotIndex, RobotSpec
 from sim_bridge.task import EpisodeSpec, Milestones, PickPlaceTask, sample_episode
 from sim_bridge.watchdog import Watchdog
+from xr1_policy_node.kinematics.names import BASE_JOINTS
 
 MAX_STAMP_AHEAD = 5.0  # s: a trajectory stamped further in the future is rejected
 

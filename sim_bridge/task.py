@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from sim_bridge.config import SimConfig
+from xr1_policy_node.kinematics.names import EE_SITES
 
 COLORS = ("red", "green")
 # How an episode's instruction is phrased (sim config `phrasings`). "canonical" is the one
@@ -140,7 +141,7 @@ class PickPlaceTask:
         self.table_height = float(model.site_pos[table_site][2])
         self.cube_half = float(model.geom_size[self._cube_geoms("red")[0]][0])
         self._finger_geoms = {side: self._gripper_geoms(side) for side in ("left", "right")}
-        self._ee_site = {s: name2id(model, obj.mjOBJ_SITE, f"{s}_ee") for s in ("left", "right")}
+        self._ee_site = {s: name2id(model, obj.mjOBJ_SITE, EE_SITES[s]) for s in ("left", "right")}
         self._grip_qadr = {
             s: model.jnt_qposadr[name2id(model, obj.mjOBJ_JOINT, f"{s}_gripper")]
             for s in ("left", "right")

@@ -11,11 +11,11 @@ from std_msgs.msg import Header
 
 from sim_bridge.camera_info import camera_intrinsics
 from sim_bridge.odometry import PlanarOdometry
-from sim_bridge.robot import CAMERAS
 from sim_bridge.robot_state import camera_info_msg, camera_info_topic
 from sim_bridge.sim import SimCore
 from sim_bridge.tf_tree import Edge, TfTree, chain
 from xr1_policy_node.kinematics import RobotDescription
+from xr1_policy_node.kinematics.names import CAMERA_FRAME_IDS
 from xr1_policy_node.kinematics.urdf import robot_urdf
 
 W = H = 224
@@ -122,7 +122,7 @@ def test_projected_grippers_land_on_the_rendered_grippers(core, tree, aside):
     m = core.model
     look = {"head_pan": 0.15, "waist_yaw": -0.1} if aside else {}
     info = camera_info_msg(camera_intrinsics(m, "ego_camera", W, H),
-                           Header(frame_id=CAMERAS["ego"][1]))
+                           Header(frame_id=CAMERA_FRAME_IDS["ego"]))
 
     def pixels(seg: np.ndarray, geoms: list[int]) -> tuple[np.ndarray, np.ndarray]:
         ys, xs = np.nonzero((seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM) & np.isin(seg[..., 0], geoms))

@@ -25,8 +25,8 @@ import numpy as np
 
 from sim_bridge.commands import TrajectoryPoint
 from sim_bridge.config import SimConfig
-from sim_bridge.robot import CAMERAS
 from xr1_msgs_py import topics
+from xr1_policy_node.kinematics.names import CAMERA_FRAME_IDS, CAMERAS
 
 LAYOUT_VERSION = "1"
 GRIPPER_PHASES = ("close", "settle", "open")  # expert phases in which the fingers act
@@ -94,8 +94,7 @@ class DemoRecorder:
             raise ValueError(f"expert must be one of {sorted(experts)}, got {self.opt.expert!r}")
         self.expert = experts[self.opt.expert](self.sim)
         self.ik = ChunkSolver(self.expert.codec.desc)  # the IK the policy node runs
-        self.renderer = CameraRenderer(self.sim.model, cfg.camera_width, cfg.camera_height,
-                                       {k: cam for k, (cam, _) in CAMERAS.items()})
+        self.renderer = CameraRenderer(self.sim.model, cfg.camera_width, cfg.camera_height, CAMERAS)
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.pub_node = rclpy.create_node("xr1_demo_driver", context=self.ctx)
@@ -265,7 +264,7 @@ class DemoRecorder:
         sent(JOINT_STATES_TOPIC)
         for key, img in self.renderer.render(sim.snapshot()).items():
             self.pub_images[key].publish(numpy_to_image(img, "rgb8", stamp=now,
-                                                        frame_id=CAMERAS[key][1]))
+                                                        frame_id=CAMERA_FRAME_IDS[key]))
             sent(CAMERA_TOPICS[key])
         chunk = self.expert.chunk(opt.horizon, opt.step_dt)
         ref = JointArrays(tuple(sim.index.joint_order), chunk.reference_q, stamp=now)

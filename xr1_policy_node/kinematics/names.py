@@ -1,6 +1,8 @@
 """Names of joints, sites, cameras and actuators of the xr1_bimanual robot (one place).
 
 These are the contract of docs/ARCHITECTURE.md; robot.xml and robot.yaml use exactly these.
+Plain constants, no heavy import: the sim bridge takes its names from here too, and
+importing this module loads neither Pinocchio nor ruckig (kinematics/__init__.py is lazy).
 """
 
 from pathlib import Path

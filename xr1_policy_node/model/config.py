@@ -11,7 +11,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-CAMERAS: tuple[str, ...] = ("ego", "left_wrist", "right_wrist")
+from xr1_policy_node.kinematics import names
+
+CAMERAS: tuple[str, ...] = tuple(names.CAMERAS)  # the robot's camera keys, in prompt order
 ACTION_KINDS: frozenset[str] = frozenset(
     {"ee_delta_pos", "ee_delta_rot", "gripper_abs", "gripper_delta", "base_vel", "joint_delta",
      "joint_abs", "unused"}
