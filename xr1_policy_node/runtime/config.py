@@ -120,10 +120,10 @@ class NodeConfig:
     worker_start_timeout_s: float = 120.0
     # Inference taking longer than this is a fault: the request is abandoned, the robot holds.
     inference_timeout_s: float = 10.0
-    # Lead time of each single-point JointTrajectory command [s] (time_from_start).
     # Publish the base command as geometry_msgs/TwistStamped (stamped like the trajectory,
     # frame base_link), as Jazzy's ros2_controllers mobile bases take it, instead of Twist.
     cmd_vel_stamped: bool = False
+    # Lead time of each single-point JointTrajectory command [s] (time_from_start).
     command_lead_s: float = 0.02
     # Samples kept for latency percentiles.
     latency_window: int = 200
