@@ -36,6 +36,7 @@ from xr1_policy_node.node import (
     ControllerInputs,
     chunk_message,
     diagnostics_msg,
+    live_config,
     log_status_change,
     make_supervisor,
     refuse_invalid_transitions,
@@ -90,8 +91,8 @@ class FleetNode(LifecycleNode):
     """A managed node like PolicyNode: configure starts the worker and the robots'
     controllers, activate starts the tick, deactivate stops it, cleanup stops the worker."""
 
-    def __init__(self, cfg: NodeConfig, node_name: str = NODE_NAME) -> None:
-        super().__init__(node_name)
+    def __init__(self, cfg: NodeConfig, node_name: str = NODE_NAME, context=None) -> None:
+        super().__init__(node_name, context=context)
         from xr1_policy_node.kinematics import RobotDescription
 
         self.cfg = cfg = declare_params(self, cfg, live=LIVE_PARAMETERS)
@@ -120,9 +121,7 @@ class FleetNode(LifecycleNode):
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         cfg = self.cfg
-        # Each robot's controller is the inference role's (no IK, no motion): the executor on
-        # the robot solves and drives.
-        per_robot = dataclasses.replace(cfg, role="inference", robots=())
+        per_robot = self._robot_config()
         with self.lock:
             self.front = BatchFront(make_supervisor(per_robot, self._desc_path,
                                                     slots=len(self.robots)),
@@ -169,8 +168,22 @@ class FleetNode(LifecycleNode):
             front.close()
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        return SetParametersResult(successful=False, reason=(
-            "the fleet role takes no live parameters; restart it with new ones"))
+        """The live parameters, as PolicyNode takes them, for every robot at once."""
+        new, changes = live_config(self.cfg, params)
+        if new is None:
+            return SetParametersResult(successful=False, reason=changes)
+        with self.lock:
+            self.cfg = new
+            for r in self.robots:
+                if r.ctl is not None:
+                    r.ctl.apply_config(self._robot_config())
+        self.get_logger().info("parameters set: " + ", ".join(f"{k}={v!r}" for k, v in changes.items()))
+        return SetParametersResult(successful=True)
+
+    def _robot_config(self) -> NodeConfig:
+        """Each robot's controller is the inference role's (no IK, no motion): the executor on
+        the robot solves and drives."""
+        return dataclasses.replace(self.cfg, role="inference", robots=())
 
     # ------------------------------------------------------------------ clock
     def now(self) -> float:

@@ -40,3 +40,38 @@ def test_robots_parameter_is_a_read_only_string_array(cfg, ros_args, robots):
         node.destroy_node()
     finally:
         ctx.try_shutdown()
+
+
+def test_fleet_takes_live_parameters_for_every_robot_and_refuses_the_rest():
+    """`ros2 param set` on the fleet node: a live parameter reaches every robot's controller
+    at once; an out-of-range value, or a parameter that cannot change while running, is
+    refused with a reason and changes nothing."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from xr1_policy_node.fleet_node import FleetNode
+
+    ctx = rclpy.Context()
+    rclpy.init(args=["test"], context=ctx)
+    cfg = NodeConfig(role="fleet", robots=("robot1", "robot2"), scripted_policy="wave",
+                     worker="thread", use_sim_time=False)
+    node = FleetNode(cfg, "xr1_fleet_live_params_test", context=ctx)
+    try:
+        node.trigger_configure()
+        assert all(r.ctl is not None for r in node.robots)
+        res = node.set_parameters([Parameter("trigger_remaining", Parameter.Type.INTEGER, 5),
+                                   Parameter("max_prefix_steps", Parameter.Type.INTEGER, 3)])
+        assert all(r.successful for r in res), res
+        for r in node.robots:
+            assert (r.ctl.cfg.trigger_remaining, r.ctl.cfg.max_prefix_steps) == (5, 3)
+            assert r.ctl.cfg.role == "inference" and r.ctl.loop.cfg.trigger_remaining == 5
+        bad = node.set_parameters([Parameter("trigger_remaining", Parameter.Type.INTEGER, 0)])
+        assert not bad[0].successful and "trigger_remaining" in bad[0].reason
+        ro = node.set_parameters([Parameter("control_rate_hz", Parameter.Type.DOUBLE, 50.0)])
+        assert not ro[0].successful
+        for r in node.robots:
+            assert r.ctl.cfg.trigger_remaining == 5 and r.ctl.cfg.control_rate_hz == 100.0
+        node.trigger_cleanup()
+    finally:
+        node.destroy_node()
+        ctx.try_shutdown()
