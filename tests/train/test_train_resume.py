@@ -86,3 +86,29 @@ def test_training_cli_from_a_checkpoint_dir_exports_a_servable_policy(tiny_demo,
                        for c in ("ego", "left_wrist", "right_wrist")}, np.zeros(38))
     out = policy.infer(obs, spec.instruction)
     assert out.actions.shape == (30, 19) and np.all(np.isfinite(out.actions))
+
+
+def test_a_later_stage_can_keep_its_init_norm_stats_and_take_short_bags(tiny_demo, tmp_path):
+    """--norm-from-init: a stage that adds data (extra first frames) keeps what the actions
+    of its init checkpoint mean; --min-samples decides which short bags are used."""
+    import pytest
+
+    from xr1_policy_node.data.reader import DatasetError
+    from xr1_policy_node.model.checkpoint import load_norm_stats
+    from xr1_policy_node.train.__main__ import main
+
+    path, _, spec = tiny_demo
+    init = init_small_checkpoint(tmp_path / "init", seed=1, instructions=[spec.instruction])
+    base = ["--data", str(path), "--init", str(init), "--steps", "1", "--batch-size", "2",
+            "--val-episodes", "0", "--include-failed"]
+    assert main([*base, "--out", str(tmp_path / "own"), "--export", str(tmp_path / "own_p")]) == 0
+    assert main([*base, "--out", str(tmp_path / "kept"), "--export", str(tmp_path / "kept_p"),
+                 "--norm-from-init"]) == 0
+    _, init_norm, _ = load_checkpoint(init)
+    _, own, _ = load_checkpoint(tmp_path / "own_p")
+    kept = load_norm_stats(tmp_path / "kept_p", load_checkpoint(init)[0].cfg)
+    np.testing.assert_array_equal(kept.action_mean, init_norm.action_mean)
+    np.testing.assert_array_equal(kept.action_std, init_norm.action_std)
+    assert not np.array_equal(own.action_std, init_norm.action_std)  # the data's
+    with pytest.raises(DatasetError):
+        main([*base, "--out", str(tmp_path / "few"), "--min-samples", "1000"])

@@ -48,6 +48,8 @@ def load_data(args: argparse.Namespace, cfg):
     key = {"data": [str(p.resolve()) for p in find_bags(args.data)], "max_pixels": cfg.max_pixels,
            "min_pixels": cfg.min_pixels, "frame_stride": args.frame_stride,
            "include_failed": args.include_failed}
+    if args.min_samples != ReaderOptions.min_samples:  # (caches built before the flag stay valid)
+        key["min_samples"] = args.min_samples
     if cache is not None and (cache / "index.json").is_file():
         arrays, meta = load_cache(cache)
         if meta.get("key") == key:
@@ -57,7 +59,8 @@ def load_data(args: argparse.Namespace, cfg):
         print(f"[train] cache {cache} was built from other data/sizes; rebuilding", flush=True)
         shutil.rmtree(cache)
     t0 = time.monotonic()
-    reader = ReaderOptions(frame_stride=args.frame_stride, require_success=not args.include_failed)
+    reader = ReaderOptions(frame_stride=args.frame_stride, require_success=not args.include_failed,
+                           min_samples=args.min_samples)
     arrays, skipped = arrays_from_bags(args.data, cfg, reader, progress=True)
     print(f"[train] {len(arrays.instructions)} recordings used ({len(arrays)} samples), "
           f"{len(skipped)} skipped, in {time.monotonic() - t0:.0f} s", flush=True)
@@ -101,6 +104,11 @@ def main(argv: list[str] | None = None) -> int:
                    help="torch threads (1: OpenMP spin-waits make 2+ threads 10x slower on a shared machine)")
     p.add_argument("--include-failed", action="store_true",
                    help="also train on episodes whose /sim/milestones says not placed")
+    p.add_argument("--norm-from-init", action="store_true",
+                   help="keep the --init checkpoint's norm stats (a later stage that adds data, "
+                        "e.g. extra first frames, must not change what its actions mean)")
+    p.add_argument("--min-samples", type=int, default=5,
+                   help="skip bags with fewer usable samples (1: first-frame bags)")
     p.add_argument("--no-prefix", action="store_true",
                    help="train without clean committed prefixes (default: on, p=0.5, 1..6)")
     args = p.parse_args(argv)
@@ -117,7 +125,12 @@ def main(argv: list[str] | None = None) -> int:
     n_val = min(args.val_episodes, max(0, len(episodes) - 1))
     val_eps, train_eps = episodes[len(episodes) - n_val:], episodes[: len(episodes) - n_val]
     train_idx, val_idx = arrays.subset(train_eps), arrays.subset(val_eps)
-    norm = norm_stats(arrays.states[train_idx], arrays.actions[train_idx])
+    if args.norm_from_init:
+        from xr1_policy_node.model.checkpoint import load_norm_stats
+
+        norm = load_norm_stats(args.init, cfg)
+    else:
+        norm = norm_stats(arrays.states[train_idx], arrays.actions[train_idx])
     init = out / "init" if (out / "init" / "config.json").is_file() else make_init(arrays.instructions)
     if args.no_prefix:
         init = _without_prefix(init, out)
