@@ -10,13 +10,15 @@ __ns:=/R`). Per robot one ``Controller`` in the inference role (its own observat
 faults, episode, prefix and latency estimate), all ticked by one timer at the control rate;
 their requests share one worker process through ``runtime.batch_worker.BatchFront`` (window
 ``batch_window_s``). A robot's bad input or model fault is its own; only a dead or hung
-worker is everyone's. Not in this role: the execute_instruction action and live parameters.
+worker is everyone's. Each robot has its `/R/execute_instruction` action (success from
+`/R/sim/success`, or its own task detector); live parameters apply to every robot.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
@@ -36,6 +38,7 @@ from xr1_policy_node.node import (
     ControllerInputs,
     chunk_message,
     diagnostics_msg,
+    goal_payload,
     live_config,
     log_status_change,
     make_supervisor,
@@ -48,6 +51,7 @@ from xr1_policy_node.runtime.batch_worker import BatchFront
 from xr1_policy_node.runtime.config import NodeConfig
 from xr1_policy_node.runtime.controller import Controller
 from xr1_policy_node.runtime.motion import MotionStage
+from xr1_policy_node.task_action import ACTION_NAME, InstructionActionServer
 
 
 class RobotChannel:
@@ -67,6 +71,48 @@ class RobotChannel:
                                                 qos.STATUS_QOS)
         node.create_service(Trigger, f"~/{name}/reset_faults", self._on_reset_faults)
         self.last = (None, ())  # mode and faults last logged
+        # /R/execute_instruction: a goal is an episode of this robot (task_action.py); success
+        # from its task detector, /R/sim/success in the sim.
+        success = prefix + node.cfg.success_topic.lstrip("/") if node.cfg.success_topic else ""
+        self.goals = InstructionActionServer(node, success, host=self,
+                                             action_name=prefix + ACTION_NAME)
+
+    # ------------------------------------------------------------------ the action's host
+    @property
+    def commanding(self) -> bool:
+        """Active (lifecycle) and configured: this robot's instructions are carried out."""
+        return self._node.ticking and self.ctl is not None
+
+    def now(self) -> float:
+        return self._node.now()
+
+    @staticmethod
+    def steady() -> float:
+        return time.monotonic()
+
+    def get_logger(self):
+        return self._node.get_logger()
+
+    def status_snapshot(self):
+        with self._node.lock:
+            return None if self.ctl is None else self.ctl.status(self._node.now())
+
+    def start_goal_instruction(self, text: str) -> str:
+        """Start this robot's episode for an action goal: '' once started, else why not."""
+        payload, error, _ = goal_payload(text, self._node.cfg.max_instruction_bytes)
+        if error:
+            return error
+        with self._node.lock:
+            if not self.commanding:
+                return "the fleet node is not active"
+            what = self.ctl.on_instruction(payload, self._node.now())
+        self.get_logger().info(f"{self.name}: instruction (action goal) {what}")
+        return ""
+
+    def pause_goal_instruction(self) -> None:
+        with self._node.lock:
+            if self.ctl is not None:
+                self.ctl.on_instruction(b"", self._node.now())
 
     def _on_estop(self, msg: Bool) -> None:
         with self._node.lock:
@@ -153,6 +199,11 @@ class FleetNode(LifecycleNode):
         holds when its chunks run out)."""
         self._stop_ticking()
         self._close()
+
+    @property
+    def ticking(self) -> bool:
+        """Active: the control timer runs."""
+        return self._timer is not None
 
     def _stop_ticking(self) -> None:
         if self._timer is not None:

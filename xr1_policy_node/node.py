@@ -244,15 +244,11 @@ class PolicyNode(LifecycleNode):
 
     def start_goal_instruction(self, text: str) -> str:
         """Start an episode for an action goal: '' once started, else why it was not."""
-        from xr1_policy_node.runtime.instruction import InstructionError, validate_instruction
-
-        payload = text.encode("utf-8")
-        try:
-            if not validate_instruction(payload, self.cfg.max_instruction_bytes):
-                return "empty instruction: nothing to do (publish '' on instruction to pause)"
-        except InstructionError as e:
-            self._bad_input("execute_instruction", e.code, str(e), self._now())
-            return str(e)
+        payload, error, code = goal_payload(text, self.cfg.max_instruction_bytes)
+        if error:
+            if code:
+                self._bad_input("execute_instruction", code, error, self._now())
+            return error
         with self._lock:
             if self.ctl is None or not self._active:
                 return (f"the node is not active (lifecycle state "
@@ -410,6 +406,21 @@ class PolicyNode(LifecycleNode):
             self._goals.destroy()
             self._goals = None
         self._close_worker()
+
+
+def goal_payload(text: str, max_bytes: int) -> tuple[bytes, str, str]:
+    """An action goal's instruction as /instruction would carry it: (payload, "", "") to run,
+    else (payload, why, fault code): the code is "" for an empty instruction (nothing to do)
+    and the InstructionError's for a bad one (too long, not UTF-8)."""
+    from xr1_policy_node.runtime.instruction import InstructionError, validate_instruction
+
+    payload = text.encode("utf-8")
+    try:
+        if not validate_instruction(payload, max_bytes):
+            return payload, "empty instruction: nothing to do (publish '' on instruction to pause)", ""
+    except InstructionError as e:
+        return payload, str(e), e.code
+    return payload, "", ""
 
 
 def live_config(cfg: NodeConfig, params: list[Parameter]):

@@ -87,17 +87,20 @@ def from_duration(d: Duration) -> float:
 
 
 class InstructionActionServer:
-    """The action server; `node` supplies start/pause/status (PolicyNode's public methods)."""
+    """The action server on `node`. `host` runs the goals: now, steady, status_snapshot,
+    start_goal_instruction, pause_goal_instruction, commanding, get_logger (PolicyNode's
+    public methods; a fleet's RobotChannel for one robot). Default: the node itself."""
 
-    def __init__(self, node: PolicyNode, success_topic: str) -> None:
-        self._node = node
+    def __init__(self, node: PolicyNode, success_topic: str, host=None,
+                 action_name: str = ACTION_NAME) -> None:
+        self._node = host if host is not None else node
         self._run: GoalRun | None = None
         self._handle = None  # the ServerGoalHandle of `_run`
         self._done: Future | None = None  # resolves `_handle`'s execute coroutine
         self._last_feedback = 0.0
         group = ReentrantCallbackGroup()
         self._server = ActionServer(
-            node, ExecuteInstruction, ACTION_NAME, execute_callback=self._execute,
+            node, ExecuteInstruction, action_name, execute_callback=self._execute,
             goal_callback=lambda _goal: GoalResponse.ACCEPT,
             cancel_callback=lambda _handle: CancelResponse.ACCEPT, callback_group=group)
         if success_topic:
