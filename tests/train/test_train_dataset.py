@@ -142,3 +142,18 @@ def test_failed_episode_skipped_and_nothing_usable_is_an_error(tiny_demo, tmp_pa
         read_demos([path.parent])
     with pytest.raises(DatasetError, match="no recordings"):
         read_demos([tmp_path])
+
+
+def test_image_side_sets_the_views_size_of_the_small_preset_only(tmp_path):
+    """--image-side 128: 16 tokens per view instead of 4; a checkpoint init keeps its own."""
+    import pytest
+
+    from xr1_policy_node.data.dataset import input_size
+    from xr1_policy_node.train.__main__ import _config_for
+    from xr1_policy_node.train.preset import small_config
+
+    assert input_size(small_config(), 224, 224) == (64, 64)
+    cfg, _ = _config_for("xr1-small", 0, tmp_path, image_side=128)
+    assert input_size(cfg, 224, 224) == (128, 128)
+    with pytest.raises(SystemExit, match="image-side"):
+        _config_for(str(tmp_path / "some_checkpoint"), 0, tmp_path, image_side=128)

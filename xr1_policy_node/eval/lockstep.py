@@ -91,10 +91,10 @@ def checkpoint_with_noise(ckpt: str, noise_scale: float | None):
 def evaluate(opt: LockstepOptions, progress=print) -> list[LockstepOutcome]:
     from sim_bridge.config import SimConfig
     from sim_bridge.render import CameraRenderer
-    from sim_bridge.robot import CAMERAS
     from sim_bridge.sim import SimCore
     from xr1_msgs_py.params import load_params
     from xr1_policy_node.kinematics import RobotDescription
+    from xr1_policy_node.kinematics.names import CAMERAS
     from xr1_policy_node.paths import resolve_path
     from xr1_policy_node.runtime.controller import Controller
     from xr1_policy_node.runtime.inline_worker import InlineWorker
@@ -114,7 +114,7 @@ def evaluate(opt: LockstepOptions, progress=print) -> list[LockstepOutcome]:
     if tuple(sim.index.joint_order) != tuple(desc.joint_order):
         raise ValueError("sim and robot description disagree on the joint order")
     renderer = CameraRenderer(sim.model, sim_cfg.camera_width, sim_cfg.camera_height,
-                              {k: cam for k, (cam, _) in CAMERAS.items()})
+                              dict(CAMERAS))
     names = list(sim.index.position_joints)
     pidx = desc.indices(tuple(names))
     outcomes = []

@@ -23,16 +23,21 @@ POLICY_FILES = ("config.json", "model.safetensors", "norm_stats.safetensors", "t
                 "tokenizer_config.json")
 
 
-def _config_for(init: str, seed: int, out: Path, tokenizer: str = "qwen3"):
-    """(model config, a function making the init checkpoint once the instructions are known)."""
+def _config_for(init: str, seed: int, out: Path, tokenizer: str = "qwen3", image_side: int = 0):
+    """(model config, a function making the init checkpoint once the instructions are known).
+    image_side (xr1-small only; 0: the preset's): the views' size."""
     from xr1_policy_node.model.checkpoint import init_checkpoint, load_config
     from xr1_policy_node.model.presets import PRESETS, get_preset
 
-    from .preset import PRESET_NAME, init_small_checkpoint, small_config
+    from .preset import IMAGE_SIDE, PRESET_NAME, init_small_checkpoint, small_config
 
+    if image_side and init != PRESET_NAME:
+        raise SystemExit(f"--image-side applies to --init {PRESET_NAME} only (a checkpoint "
+                         "keeps the image size it was trained with)")
     if init == PRESET_NAME:
-        cfg = small_config(None if tokenizer == "qwen3" else 1)  # sizes only: the data's key
-        return cfg, lambda instr: init_small_checkpoint(out / "init", seed, instr, tokenizer)
+        side = image_side or IMAGE_SIDE
+        cfg = small_config(None if tokenizer == "qwen3" else 1, side)  # sizes only: the data's key
+        return cfg, lambda instr: init_small_checkpoint(out / "init", seed, instr, tokenizer, side)
     if init in PRESETS:
         cfg = get_preset(init)
         return cfg, lambda instr: init_checkpoint(cfg, seed, out / "init")
@@ -83,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tokenizer", choices=("qwen3", "words"), default="qwen3",
                    help="xr1-small's tokenizer: Qwen3's own (no unknown words) or the earlier "
                         "word-level vocabulary of the data's instructions")
+    p.add_argument("--image-side", type=int, default=0,
+                   help="xr1-small's view size in pixels, a multiple of 32 (0: the preset's 64)")
     p.add_argument("--out", required=True, help="training directory (resumes when it has last/)")
     p.add_argument("--export", default=None, help="copy the final policy checkpoint here")
     p.add_argument("--cache", default=None, help="dataset cache directory (.npy, reused)")
@@ -119,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    cfg, make_init = _config_for(args.init, args.seed, out, args.tokenizer)
+    cfg, make_init = _config_for(args.init, args.seed, out, args.tokenizer, args.image_side)
     arrays = load_data(args, cfg)
     episodes = np.arange(len(arrays.instructions))
     n_val = min(args.val_episodes, max(0, len(episodes) - 1))

@@ -68,9 +68,10 @@ def build_tokenizer(extra_text: str = ""):
 TOKENIZERS = ("qwen3", "words")
 
 
-def small_config(vocab_size: int | None = None) -> XR1Config:
+def small_config(vocab_size: int | None = None, image_side: int = IMAGE_SIDE) -> XR1Config:
     """vocab_size None: Qwen3's vocabulary and special-token ids (as `tiny`); else a word-level
-    vocabulary of that size with the special tokens first."""
+    vocabulary of that size with the special tokens first. image_side: views resized to at
+    most image_side^2 pixels ((image_side / 32)^2 tokens per view after the 2x2 merge)."""
     base = tiny()
     text = dict(base.vlm["text_config"])
     ids = {}
@@ -88,13 +89,13 @@ def small_config(vocab_size: int | None = None) -> XR1Config:
         choice=ChoiceConfig(num_candidates=4),
         state_dim=38,
         min_pixels=32 * 32,
-        max_pixels=IMAGE_SIDE * IMAGE_SIDE,
+        max_pixels=image_side * image_side,
         noise_scale=1.0,
     )
 
 
 def init_small_checkpoint(out: Path | str, seed: int, instructions: list[str] = (),
-                          tokenizer: str = "qwen3") -> Path:
+                          tokenizer: str = "qwen3", image_side: int = IMAGE_SIDE) -> Path:
     """A random-initialised `xr1-small` checkpoint: Qwen3's tokenizer, or ("words") a
     word-level vocabulary that covers `instructions`."""
     import torch
@@ -107,10 +108,10 @@ def init_small_checkpoint(out: Path | str, seed: int, instructions: list[str] = 
     if tokenizer not in TOKENIZERS:
         raise ValueError(f"tokenizer must be one of {TOKENIZERS}, got {tokenizer!r}")
     if tokenizer == "qwen3":
-        tok, cfg = load_tokenizer(), small_config()
+        tok, cfg = load_tokenizer(), small_config(image_side=image_side)
     else:
         tok = build_tokenizer(" ".join(instructions))
-        cfg = small_config(vocab_size=len(tok))
+        cfg = small_config(vocab_size=len(tok), image_side=image_side)
     torch.manual_seed(seed)
     model = XR1Model(cfg).to(TORCH_DTYPES[cfg.dtype])
     norm = NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
