@@ -16,8 +16,12 @@ from xr1_msgs_py import stamp_to_sec
 
 @pytest.fixture(scope="module")
 def fast_bridge():
-    """3x faster than real time, no cameras: what CI uses for long scenarios."""
-    proc = start_bridge("--speed", "3", "--no-cameras", "--seed", "5")
+    """3x faster than real time, no cameras: what CI uses for long scenarios. The command
+    watchdog is 1.5 s of sim time (0.5 s of wall time at 3x): these tests publish at a wall
+    pace, and at the default 0.5 s (0.17 s of wall time) one stall of this test process on a
+    loaded machine zeroed the base for part of the distance test (0.48 m instead of 0.6)."""
+    proc = start_bridge("--speed", "3", "--no-cameras", "--seed", "5", "--ros-args", "-p",
+                        "watchdog_timeout_ms:=1500.0")
     probe = Probe()
     try:
         probe.wait_for(lambda: probe.joint_states and probe.task, 60, "bridge start")
