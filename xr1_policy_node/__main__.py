@@ -27,31 +27,12 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 
 
 def load_config(args: argparse.Namespace):
-    import yaml
-
     from xr1_msgs_py.params import load_params
     from xr1_policy_node.paths import resolve_path
-    from xr1_policy_node.runtime.config import NodeConfig
+    from xr1_policy_node.runtime.config import NodeConfig, config_changes
 
     cfg = load_params(resolve_path(args.config), NODE_NAME, NodeConfig)
-    changes = {}
-    names = {f.name: f for f in dataclasses.fields(NodeConfig)}
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep or key not in names:
-            raise SystemExit(f"--set {item!r}: expected KEY=VALUE with KEY one of "
-                             f"{sorted(names)}")
-        val = yaml.safe_load(value)
-        want = type(getattr(cfg, key))
-        if want is tuple and isinstance(val, list):  # robots=[robot1, robot2]
-            val = tuple(val)
-        if want is float and isinstance(val, int):
-            val = float(val)
-        if want is str and val is None:
-            val = ""
-        if not isinstance(val, want):
-            raise SystemExit(f"--set {key}: expected {want.__name__}, got {value!r}")
-        changes[key] = val
+    changes = config_changes(cfg, args.set)
     if args.checkpoint:
         changes["checkpoint"] = args.checkpoint
     if args.role:

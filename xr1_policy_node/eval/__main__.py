@@ -12,17 +12,10 @@ import json
 import sys
 
 
-def _seeds(text: str) -> tuple[int, ...]:
-    if ":" in text:
-        a, b = text.split(":", 1)
-        return tuple(range(int(a), int(b)))
-    return tuple(int(s) for s in text.split(",") if s)
-
-
 def main(argv: list[str] | None = None) -> int:
     from xr1_policy_node.harness import exit_on_signals
 
-    from .run import EvalOptions, evaluate, table, write_outputs
+    from .run import EvalOptions, evaluate, parse_seeds, table, write_outputs
 
     exit_on_signals()  # SIGTERM stops the bridge and node too, as Ctrl-C does
 
@@ -39,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="build/eval")
     args = p.parse_args(argv)
     opt = EvalOptions(checkpoint=args.checkpoint, sim_config=args.sim_config,
-                      node_config=args.node_config, seeds=_seeds(args.seeds), speed=args.speed,
+                      node_config=args.node_config, seeds=parse_seeds(args.seeds), speed=args.speed,
                       episode_s=args.episode_s, log_dir=f"{args.out}/logs",
                       phrasings=args.phrasings)
     outcomes = evaluate(opt)

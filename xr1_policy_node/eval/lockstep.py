@@ -26,9 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from xr1_policy_node.runtime.config import NodeConfig
-
-MILESTONES = ("reached", "grasped", "lifted", "placed")
+from xr1_policy_node.eval.run import MILESTONES, parse_seeds
+from xr1_policy_node.runtime.config import NodeConfig, config_changes
 
 
 @dataclass(frozen=True)
@@ -198,16 +197,7 @@ def summary_table(rows: dict[str, list[LockstepOutcome]]) -> str:
     return "\n".join(out)
 
 
-def _parse_seeds(text: str) -> tuple[int, ...]:
-    if ":" in text:
-        a, b = text.split(":")
-        return tuple(range(int(a), int(b)))
-    return tuple(int(s) for s in text.split(","))
-
-
 def main(argv: list[str] | None = None) -> int:
-    import yaml
-
     p = argparse.ArgumentParser(prog="python -m xr1_policy_node.eval.lockstep",
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("--checkpoint", required=True)
@@ -223,18 +213,12 @@ def main(argv: list[str] | None = None) -> int:
                    help="override a node config field, e.g. --set max_prefix_steps=0")
     p.add_argument("--out", default="", help="write the outcomes as JSON here")
     a = p.parse_args(argv)
-    fields = set(NodeConfig.__dataclass_fields__)
-    changes = []
-    for item in a.set:
-        key, sep, value = item.partition("=")
-        if not sep or key not in fields:
-            p.error(f"--set {item!r}: expected KEY=VALUE with KEY a NodeConfig field")
-        changes.append((key, yaml.safe_load(value)))
-    opt = LockstepOptions(a.checkpoint, a.sim_config, a.node_config, _parse_seeds(a.seeds),
+    changes = config_changes(NodeConfig(), a.set)
+    opt = LockstepOptions(a.checkpoint, a.sim_config, a.node_config, parse_seeds(a.seeds),
                           a.latency, a.episode_s, noise_scale=a.noise, phrasings=a.phrasings,
-                          node_changes=tuple(changes))
+                          node_changes=tuple(changes.items()))
     outcomes = evaluate(opt)
-    label = ", ".join([f"latency {a.latency:g} s"] + [f"{k}={v}" for k, v in changes]
+    label = ", ".join([f"latency {a.latency:g} s"] + [f"{k}={v}" for k, v in changes.items()]
                       + ([f"noise {a.noise:g}"] if a.noise is not None else []))
     print(summary_table({label: outcomes}))
     if a.out:

@@ -21,6 +21,14 @@ ROOT = Path(__file__).resolve().parents[2]
 MILESTONES = ("reached", "grasped", "lifted", "placed")
 
 
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """--seeds: A:B (a range) or a,b,c."""
+    if ":" in text:
+        a, b = text.split(":", 1)
+        return tuple(range(int(a), int(b)))
+    return tuple(int(s) for s in text.split(",") if s)
+
+
 @dataclass(frozen=True)
 class EvalOptions:
     checkpoint: str

@@ -7,7 +7,7 @@ the node unsafe or meaningless, naming the field.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from xr1_msgs_py import topics
 
@@ -200,3 +200,29 @@ class NodeConfig:
     @property
     def step_dt(self) -> float:
         return 1.0 / self.chunk_rate_hz
+
+
+def config_changes(cfg, items: list[str]) -> dict:
+    """`--set KEY=VALUE` items -> {field: value} for dataclasses.replace(cfg, ...): YAML values
+    of each field's type (an int for a float, a list for a tuple, null for "")."""
+    import yaml
+
+    changes = {}
+    names = {f.name for f in fields(cfg)}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in names:
+            raise SystemExit(f"--set {item!r}: expected KEY=VALUE with KEY one of "
+                             f"{sorted(names)}")
+        val = yaml.safe_load(value)
+        want = type(getattr(cfg, key))
+        if want is tuple and isinstance(val, list):  # robots=[robot1, robot2]
+            val = tuple(val)
+        if want is float and isinstance(val, int):
+            val = float(val)
+        if want is str and val is None:
+            val = ""
+        if not isinstance(val, want):
+            raise SystemExit(f"--set {key}: expected {want.__name__}, got {value!r}")
+        changes[key] = val
+    return changes
