@@ -220,9 +220,10 @@ class FleetNode(LifecycleNode):
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         """The live parameters, as PolicyNode takes them, for every robot at once."""
-        new, changes = live_config(self.cfg, params)
-        if new is None:
-            return SetParametersResult(successful=False, reason=changes)
+        try:
+            new, changes = live_config(self.cfg, params)
+        except ValueError as e:
+            return SetParametersResult(successful=False, reason=str(e))
         with self.lock:
             self.cfg = new
             for r in self.robots:

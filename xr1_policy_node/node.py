@@ -266,9 +266,10 @@ class PolicyNode(LifecycleNode):
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Apply live parameters atomically (all or none, between two ticks); refuse the rest
         with a reason. rclpy itself refuses read-only ones and type changes before this."""
-        new, changes = live_config(self.cfg, params)
-        if new is None:
-            return SetParametersResult(successful=False, reason=changes)
+        try:
+            new, changes = live_config(self.cfg, params)
+        except ValueError as e:
+            return SetParametersResult(successful=False, reason=str(e))
         with self._lock:
             self.cfg = new
             if self.ctl is not None:
@@ -423,23 +424,24 @@ def goal_payload(text: str, max_bytes: int) -> tuple[bytes, str, str]:
     return payload, "", ""
 
 
-def live_config(cfg: NodeConfig, params: list[Parameter]):
-    """(cfg with the live parameter changes, {name: value}), or (None, why they are refused):
-    only LIVE_PARAMETERS change while a node runs, each of its field's type, in range."""
+def live_config(cfg: NodeConfig, params: list[Parameter]) -> tuple[NodeConfig, dict]:
+    """(cfg with the live parameter changes, {name: value}); raises ValueError with the reason
+    they are refused: only LIVE_PARAMETERS change while a node runs, each of its field's type,
+    in range."""
     changes = {}
     for p in params:
         if p.name not in LIVE_PARAMETERS:
-            return None, (f"{p.name} cannot change while the node runs; "
-                          f"live: {', '.join(LIVE_PARAMETERS)}")
+            raise ValueError(f"{p.name} cannot change while the node runs; "
+                             f"live: {', '.join(LIVE_PARAMETERS)}")
         want = type(getattr(cfg, p.name))
         value = float(p.value) if want is float and isinstance(p.value, int) else p.value
         if not isinstance(value, want) or (want is int and isinstance(value, bool)):
-            return None, f"{p.name} must be {want.__name__}, got {type(p.value).__name__}"
+            raise ValueError(f"{p.name} must be {want.__name__}, got {type(p.value).__name__}")
         changes[p.name] = value
     try:
         return dataclasses.replace(cfg, **changes), changes  # NodeConfig checks ranges
-    except (TypeError, ValueError) as e:
-        return None, str(e)
+    except TypeError as e:
+        raise ValueError(str(e)) from e
 
 
 def refuse_invalid_transitions(node: LifecycleNode) -> None:
