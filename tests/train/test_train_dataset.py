@@ -157,3 +157,21 @@ def test_image_side_sets_the_views_size_of_the_small_preset_only(tmp_path):
     assert input_size(cfg, 224, 224) == (128, 128)
     with pytest.raises(SystemExit, match="image-side"):
         _config_for(str(tmp_path / "some_checkpoint"), 0, tmp_path, image_side=128)
+
+
+def test_small_preset_draws_its_vlm_weights_at_the_scale_of_its_width():
+    """Width 64: std 1/8, not Hugging Face's 0.02 (at which the VLM from scratch sat at chance on
+    the first-frame arm choice). The init, saved and reloaded, keeps it."""
+    import torch
+
+    from xr1_policy_node.model.modeling import XR1Model
+    from xr1_policy_node.train.preset import small_config
+
+    torch.manual_seed(0)
+    model = XR1Model(small_config())
+    q = model.model.language_model.layers[0].self_attn.q_proj.weight
+    qkv = model.model.visual.blocks[0].attn.qkv.weight
+    for w in (q, qkv):
+        assert abs(float(w.std()) - 0.125) < 0.01
+    assert XR1Model(type(small_config()).from_dict(small_config().to_dict())).model.config \
+        .text_config.initializer_range == 0.125

@@ -80,7 +80,15 @@ def small_config(vocab_size: int | None = None, image_side: int = IMAGE_SIDE) ->
         ids = {name: SPECIAL_TOKENS.index(tok) for name, tok in (
             ("image_token_id", "<|image_pad|>"), ("video_token_id", "<|video_pad|>"),
             ("vision_start_token_id", "<|vision_start|>"), ("vision_end_token_id", "<|vision_end|>"))}
-    vision = dict(base.vlm["vision_config"], hidden_size=64, intermediate_size=128, num_heads=4)
+    # Weights drawn with std 1/sqrt(width), not Hugging Face's 0.02 (made for width 1024+): at
+    # width 64 a 0.02 Linear scales its input by 0.16, attention starts uniform, and the VLM
+    # trained from scratch sat at chance on the first-frame arm choice for ~1000 steps.
+    # Measured on 2000 first frames (full task), 1500 steps: 136/200 unseen first frames
+    # with this init, 88/200 (one arm for every frame) with 0.02 (checkpoints/README.md).
+    init_std = 64 ** -0.5
+    text["initializer_range"] = init_std
+    vision = dict(base.vlm["vision_config"], hidden_size=64, intermediate_size=128, num_heads=4,
+                  initializer_range=init_std)
     return base.replace(
         name=PRESET_NAME,
         vlm={**base.vlm, "text_config": text, "vision_config": vision, **ids},
