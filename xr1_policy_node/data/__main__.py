@@ -12,12 +12,7 @@ import os
 import subprocess
 import sys
 
-
-def _seeds(text: str) -> list[int]:
-    if ":" in text:
-        a, b = text.split(":", 1)
-        return list(range(int(a), int(b)))
-    return [int(s) for s in text.split(",") if s]
+from xr1_policy_node.eval.run import parse_seeds
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -48,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
 
         from .record import DemoOptions, record_demos
 
-        results = record_demos(load_config(args.sim_config), _seeds(args.seeds), args.out,
+        results = record_demos(load_config(args.sim_config), list(parse_seeds(args.seeds)), args.out,
                                DemoOptions(noise_m=args.noise, expert=args.expert,
                                            max_frames=args.max_frames))
         ok = sum(r.success for r in results)
@@ -67,7 +62,7 @@ def _record_in_parallel(args) -> int:
     driver and recorder of one process use the bridge's topic names, so two recorders on one
     domain would record each other's frames. A bag depends only on its seed, so the result is
     the same as one process recording them all."""
-    seeds = _seeds(args.seeds)
+    seeds = list(parse_seeds(args.seeds))
     parts = [seeds[i::args.workers] for i in range(args.workers)]
     base = int(os.environ.get("ROS_DOMAIN_ID", "0"))
     procs = []
