@@ -1,0 +1,54 @@
+"""The first-frame choice bench runs both readouts on a real (tiny) recording and probes."""
+
+from __future__ import annotations
+
+import pytest
+
+
+@pytest.fixture(scope="module")
+def first_frame_cache(tiny_demo, tmp_path_factory):
+    from xr1_policy_node.data.dataset import arrays_from_bags, save_cache
+    from xr1_policy_node.data.reader import ReaderOptions
+    from xr1_policy_node.train.first_frame_bench import bench_config
+
+    bag, _, spec = tiny_demo
+    arrays, _ = arrays_from_bags([bag], bench_config(), ReaderOptions(require_success=False,
+                                                                     min_samples=1))
+    return str(save_cache(arrays, tmp_path_factory.mktemp("cache"))), str(bag), spec
+
+
+@pytest.mark.parametrize("readout", ["flow", "classify"])
+def test_bench_trains_and_probes_the_first_frame(first_frame_cache, readout):
+    from xr1_policy_node.train.first_frame_bench import Bench, bench_config
+
+    cache, bag, _ = first_frame_cache
+    bench = Bench(bench_config(init_std=0.05), cache, [bag], readout, batch_size=2)
+    before = [p.detach().clone() for p in bench.model.model.parameters()]
+    recs = list(bench.train(steps=2, probe_every=1))
+    assert [r["step"] for r in recs] == [1, 2]
+    for r in recs:
+        ok, n = r["train_first_frames"]
+        assert n == 1 and ok in (0, 1)  # one episode: one first frame
+        assert r["unseen_first_frames"][1] == 1
+    moved = any(not (a == b).all() for a, b in zip(before, bench.model.model.parameters(), strict=True))
+    assert moved, "two steps left the VLM unchanged"
+
+
+def test_bench_config_changes_only_what_it_is_asked_to():
+    from xr1_policy_node.train.first_frame_bench import bench_config
+    from xr1_policy_node.train.preset import small_config
+
+    assert bench_config().to_dict() == small_config().to_dict()
+    wide = bench_config(vlm_width=128, rope_theta=1e4)
+    assert wide.vlm["text_config"]["hidden_size"] == 128 and wide.dit.hidden_size == 128
+    assert wide.vlm["text_config"]["rope_parameters"]["rope_theta"] == 1e4
+
+
+def test_bad_readout_and_a_cache_of_another_size_are_refused(first_frame_cache):
+    from xr1_policy_node.train.first_frame_bench import Bench, bench_config
+
+    cache, _, _ = first_frame_cache
+    with pytest.raises(ValueError, match="readout"):
+        Bench(bench_config(), cache, None, "nope")
+    with pytest.raises(ValueError, match="build the cache at that size"):
+        Bench(bench_config(image_side=128), cache, None, "flow")
