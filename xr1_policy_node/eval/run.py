@@ -56,9 +56,12 @@ class EpisodeOutcome:
 
 
 class _Monitor:
-    """rclpy listener for /sim/task, /sim/milestones, /clock, /xr1/status; publishes resets."""
+    """rclpy listener for /sim/task, /sim/milestones, /clock, /xr1/status; publishes resets.
 
-    def __init__(self) -> None:
+    namespace ("/robot1"): the same topics under it (the bridge's clock remapped there too);
+    status_topic: where that namespace's policy status is (relative to it)."""
+
+    def __init__(self, namespace: str = "", status_topic: str = "") -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
@@ -67,23 +70,25 @@ class _Monitor:
 
         from xr1_msgs_py import CLOCK_QOS, INSTRUCTION_QOS, LATCHED_QOS, STATUS_QOS, topics
 
+        ns = namespace.rstrip("/")
+        status_topic = status_topic or topics.STATUS
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("xr1_eval", context=self.ctx)
+        self.node = rclpy.create_node("xr1_eval" + ns.replace("/", "_"), context=self.ctx)
         self.lock = threading.Lock()
         self.task: dict = {}
         self.milestones: dict = {}
         self.clock = 0.0
         self.status = None
         n = self.node
-        n.create_subscription(String, "/" + topics.SIM_TASK, lambda m: self._set("task", json.loads(m.data)), LATCHED_QOS)
-        n.create_subscription(String, "/" + topics.SIM_MILESTONES,
+        n.create_subscription(String, f"{ns}/{topics.SIM_TASK}", lambda m: self._set("task", json.loads(m.data)), LATCHED_QOS)
+        n.create_subscription(String, f"{ns}/{topics.SIM_MILESTONES}",
                               lambda m: self._set("milestones", json.loads(m.data)), LATCHED_QOS)
-        n.create_subscription(Clock, "/clock",
+        n.create_subscription(Clock, f"{ns}/clock",
                               lambda m: self._set("clock", m.clock.sec + m.clock.nanosec * 1e-9), CLOCK_QOS)
-        n.create_subscription(PolicyStatus, "/xr1/status", lambda m: self._set("status", m), STATUS_QOS)
-        self.pub_reset = n.create_publisher(String, "/" + topics.SIM_RESET, 10)
-        self.pub_instruction = n.create_publisher(String, "/instruction", INSTRUCTION_QOS)
+        n.create_subscription(PolicyStatus, f"{ns}/{status_topic}", lambda m: self._set("status", m), STATUS_QOS)
+        self.pub_reset = n.create_publisher(String, f"{ns}/{topics.SIM_RESET}", 10)
+        self.pub_instruction = n.create_publisher(String, f"{ns}/{topics.INSTRUCTION}", INSTRUCTION_QOS)
         self._String = String
         self.exe = SingleThreadedExecutor(context=self.ctx)
         self.exe.add_node(n)
@@ -105,8 +110,10 @@ class _Monitor:
             except Exception:  # noqa: BLE001 - shutdown races end the spin thread
                 return
 
-    def reset(self, seed: int) -> None:
-        self.pub_reset.publish(self._String(data=json.dumps({"seed": seed})))
+    def reset(self, seed: int, target: str = "") -> None:
+        """target (a cube colour): that cube is named instead of the seed's draw."""
+        spec = {"seed": seed, **({"target": target} if target else {})}
+        self.pub_reset.publish(self._String(data=json.dumps(spec)))
 
     def instruct(self, text: str) -> None:
         self.pub_instruction.publish(self._String(data=text))

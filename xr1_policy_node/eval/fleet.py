@@ -1,0 +1,172 @@
+"""Two (or more) robots served by one fleet inference node, sim in the loop (#18 item 5).
+
+`python -m xr1_policy_node.eval.fleet --checkpoint DIR --robots 2 --seeds 0:4`
+
+Starts one sim bridge and one executor per namespace (/robot1, /robot2, ...), one fleet node
+(`--role fleet`) with the checkpoint serving all of them, and runs rounds: in each, every robot
+is reset to its own seed (the seeds are dealt out in order, so the robots get different scenes)
+with its own target cube (`--targets red,green`: robot1 red, robot2 green, so the instructions
+differ) and instructed at once, and the round ends when every robot has placed its
+cube or the episode time runs out. Prints one line per robot and round, and the success count.
+
+The fleet node and the executors run on the wall clock and stamp chunks on receipt (as in
+tests/node/test_fleet_sim.py): the bridges keep their own /robotN/clock, and one inference
+node cannot follow several sim clocks. So run it at speed 1 on a machine that keeps up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from xr1_policy_node.harness import Children
+
+from .run import MILESTONES, ROOT, _Monitor, _wait, parse_seeds
+
+WALL = ("--set", "use_sim_time=false", "--set", "time_base=receive")
+INFERENCE_STATUS = "xr1/inference/status"  # the fleet node's per-robot status, remapped here
+
+
+@dataclass(frozen=True)
+class FleetEvalOptions:
+    checkpoint: str = "checkpoints/xr1-small"
+    sim_config: str = "checkpoints/sim_small.yaml"
+    node_config: str = "checkpoints/node_small.yaml"
+    robots: int = 2
+    seeds: tuple[int, ...] = (0, 1)  # dealt out: round r gives robot i seeds[r * robots + i]
+    targets: tuple[str, ...] = ("red", "green")  # robot i names targets[i % len]; (): the seed's
+    episode_s: float = 25.0  # sim s per episode before it counts as failed
+    settle_s: float = 0.3
+    camera_side: int = 224  # the bridges' camera width and height (the node is told the same)
+    camera_rate_hz: float = 15.0
+    startup_timeout_s: float = 240.0
+    log_dir: str = "build/eval_fleet/logs"
+
+    def namespaces(self) -> list[str]:
+        return [f"/robot{i + 1}" for i in range(self.robots)]
+
+
+def evaluate_fleet(opt: FleetEvalOptions) -> list[dict]:
+    if opt.robots < 1 or len(opt.seeds) % opt.robots:
+        raise ValueError(f"{len(opt.seeds)} seeds do not deal out evenly to {opt.robots} robots")
+    py = sys.executable
+    cams = ["-p", f"camera_width:={opt.camera_side}", "-p", f"camera_height:={opt.camera_side}",
+            "-p", f"camera_rate_hz:={opt.camera_rate_hz}"]
+    size = ("--set", f"image_width={opt.camera_side}", "--set", f"image_height={opt.camera_side}")
+    procs = Children(ROOT / opt.log_dir, env={"OMP_NUM_THREADS": "1"})
+    names = opt.namespaces()
+    for ns, seed in zip(names, opt.seeds, strict=False):
+        remap = ["-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"]
+        procs.start(f"bridge{ns[-1]}", [py, "-m", "sim_bridge", "--config", opt.sim_config,
+                                        "--seed", str(seed), "--ros-args", *cams, *remap])
+        procs.start(f"executor{ns[-1]}", [py, "-m", "xr1_policy_node", "--config",
+                                          opt.node_config, "--role", "executor", *WALL, *size,
+                                          "--ros-args", *remap])
+    robots = "[" + ", ".join(ns.strip("/") for ns in names) + "]"
+    procs.start("fleet", [py, "-m", "xr1_policy_node", "--config", opt.node_config,
+                          "--role", "fleet", "--set", f"robots={robots}", "--checkpoint",
+                          str(opt.checkpoint), *WALL, *size, "--ros-args",
+                          *[a for ns in names
+                            for a in ("-r", f"{ns}/xr1/status:={ns}/{INFERENCE_STATUS}")]])
+    mons = {ns: _Monitor(ns, INFERENCE_STATUS) for ns in names}
+    results: list[dict] = []
+    try:
+        _wait(lambda: all(m.get("task") and m.get("status") is not None for m in mons.values()),
+              opt.startup_timeout_s, "every bridge's sim/task and the fleet's status", procs)
+        # Warm-up, not scored: the first inference of a fresh process takes many seconds
+        # (measured: 19 s on this 2-core machine), which would eat the first round's time.
+        for m in mons.values():
+            m.instruct(m.get("task")["instruction"])
+        _wait(lambda: all(m.get("status").chunks_received >= 1 for m in mons.values()),
+              opt.startup_timeout_s, "a first chunk for every robot (warm-up)", procs)
+        for r in range(len(opt.seeds) // opt.robots):
+            seeds = dict(zip(names, opt.seeds[r * opt.robots:(r + 1) * opt.robots], strict=True))
+            for row in _round(mons, seeds, opt, procs):
+                results.append(row)
+                print(f"[fleet eval] round {r} {row['robot']} seed {row['seed']:3d} "
+                      f"{'SUCCESS' if row['success'] else 'fail   '} {row['sim_time']:5.1f} s  "
+                      f"{row['instruction']!r}  milestones {row['milestones']}", flush=True)
+    finally:
+        for m in mons.values():
+            m.close()
+        procs.stop_all()
+    return results
+
+
+
+def _round(mons: dict[str, _Monitor], seeds: dict[str, int], opt: FleetEvalOptions,
+           procs: Children) -> list[dict]:
+    before = {ns: m.get("task").get("episode_id", -1) for ns, m in mons.items()}
+    for i, (ns, m) in enumerate(mons.items()):
+        m.reset(seeds[ns], opt.targets[i % len(opt.targets)] if opt.targets else "")
+    _wait(lambda: all(m.get("task").get("episode_id", -1) != before[ns] for ns, m in mons.items()),
+          30.0, "every robot's reset", procs)
+    tasks = {ns: m.get("task") for ns, m in mons.items()}
+    time.sleep(0.3)  # as the single-robot eval: the node resyncs on the clock jump first
+    t0 = {ns: m.get("clock") for ns, m in mons.items()}
+    for ns, m in mons.items():
+        m.instruct(tasks[ns]["instruction"])
+    placed: dict[str, float] = {}
+    start = time.monotonic()
+    while True:
+        now = {ns: m.get("clock") - t0[ns] for ns, m in mons.items()}
+        for ns, m in mons.items():
+            if ns not in placed and m.get("milestones").get("placed"):
+                placed[ns] = now[ns]
+        done = all(ns in placed and now[ns] - placed[ns] >= opt.settle_s or now[ns] >= opt.episode_s
+                   for ns in mons)
+        if done:
+            break
+        procs.check_alive("the end of a fleet round")
+        if time.monotonic() - start > 4 * opt.episode_s + 60:
+            raise TimeoutError(f"a sim clock stalled: {now}")
+        time.sleep(0.05)
+    rows = []
+    for ns, m in mons.items():
+        ms = m.get("milestones")
+        rows.append({"robot": ns, "seed": seeds[ns], "instruction": tasks[ns].get("instruction", ""),
+                     "success": ns in placed,
+                     "sim_time": placed.get(ns, m.get("clock") - t0[ns]),
+                     "milestones": [k for k in MILESTONES if ms.get(k)]})
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    from xr1_policy_node.harness import exit_on_signals
+
+    exit_on_signals()
+    p = argparse.ArgumentParser(prog="python -m xr1_policy_node.eval.fleet",
+                                description=__doc__.splitlines()[0])
+    p.add_argument("--checkpoint", default=FleetEvalOptions.checkpoint)
+    p.add_argument("--sim-config", default=FleetEvalOptions.sim_config)
+    p.add_argument("--node-config", default=FleetEvalOptions.node_config)
+    p.add_argument("--robots", type=int, default=2)
+    p.add_argument("--seeds", default="0:2", help="A:B or a,b,c, dealt out to the robots in order")
+    p.add_argument("--targets", default="red,green",
+                   help="cube colours dealt to the robots in order; '' for each seed's own")
+    p.add_argument("--episode-s", type=float, default=FleetEvalOptions.episode_s)
+    p.add_argument("--camera-side", type=int, default=FleetEvalOptions.camera_side)
+    p.add_argument("--camera-rate-hz", type=float, default=FleetEvalOptions.camera_rate_hz)
+    p.add_argument("--out", default="build/eval_fleet")
+    a = p.parse_args(argv)
+    opt = FleetEvalOptions(a.checkpoint, a.sim_config, a.node_config, a.robots,
+                           parse_seeds(a.seeds), tuple(t for t in a.targets.split(",") if t),
+                           a.episode_s, camera_side=a.camera_side,
+                           camera_rate_hz=a.camera_rate_hz, log_dir=f"{a.out}/logs")
+    rows = evaluate_fleet(opt)
+    ok = sum(r["success"] for r in rows)
+    summary = {"episodes": len(rows), "success": ok, "robots": opt.robots,
+               "camera_side": opt.camera_side, "camera_rate_hz": opt.camera_rate_hz}
+    Path(a.out).mkdir(parents=True, exist_ok=True)
+    (Path(a.out) / "fleet_eval.json").write_text(json.dumps({"summary": summary, "episodes": rows},
+                                                            indent=2) + "\n")
+    print(json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
