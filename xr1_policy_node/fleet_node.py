@@ -99,8 +99,13 @@ class RobotChannel:
 
     def start_goal_instruction(self, text: str) -> str:
         """Start this robot's episode for an action goal: '' once started, else why not."""
-        payload, error, _ = goal_payload(text, self._node.cfg.max_instruction_bytes)
+        payload, error, code = goal_payload(text, self._node.cfg.max_instruction_bytes)
         if error:
+            if code:  # a malformed goal is this robot's bad input, as PolicyNode records it
+                with self._node.lock:
+                    if self.ctl is not None:
+                        self.ctl.on_bad_input("execute_instruction", code, error,
+                                              self._node.now())
             return error
         with self._node.lock:
             if not self.commanding:

@@ -101,3 +101,8 @@ def test_a_goal_runs_one_robots_episode_and_ends_on_its_detector_or_time_limit(f
     res = _run_goal(ex, client, "robot1", "x" * 5000)
     assert res.outcome == Outcome.OUTCOME_REJECTED and res.reason
     assert r1.status_snapshot().episode_id == 1
+    # The oversized goal is robot1's bad input (a fault event in its status), not robot2's;
+    # an empty goal is no fault (it only has nothing to do).
+    f1, f2 = r1.status_snapshot().faults, r2.status_snapshot().faults
+    assert "instruction_too_long" in f1, f1
+    assert not any("instruction" in f for f in f2), f2
