@@ -172,6 +172,6 @@ def test_small_preset_draws_its_vlm_weights_at_the_scale_of_its_width():
     q = model.model.language_model.layers[0].self_attn.q_proj.weight
     qkv = model.model.visual.blocks[0].attn.qkv.weight
     for w in (q, qkv):
-        assert abs(float(w.std()) - 0.125) < 0.01
+        assert abs(float(w.detach().std()) - 0.125) < 0.01
     assert XR1Model(type(small_config()).from_dict(small_config().to_dict())).model.config \
         .text_config.initializer_range == 0.125
