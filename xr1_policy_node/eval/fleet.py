@@ -19,13 +19,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from xr1_policy_node.harness import Children
 
-from .run import MILESTONES, ROOT, _Monitor, _wait, parse_seeds
+from .run import MILESTONES, ROOT, _Monitor, _wait, parse_seeds, run_episodes
 
 WALL = ("--set", "use_sim_time=false", "--set", "time_base=receive")
 INFERENCE_STATUS = "xr1/inference/status"  # the fleet node's per-robot status, remapped here
@@ -83,56 +82,24 @@ def evaluate_fleet(opt: FleetEvalOptions) -> list[dict]:
             m.instruct(m.get("task")["instruction"])
         _wait(lambda: all(m.get("status").chunks_received >= 1 for m in mons.values()),
               opt.startup_timeout_s, "a first chunk for every robot (warm-up)", procs)
+        targets = ({ns: opt.targets[i % len(opt.targets)] for i, ns in enumerate(names)}
+                   if opt.targets else {})
         for r in range(len(opt.seeds) // opt.robots):
             seeds = dict(zip(names, opt.seeds[r * opt.robots:(r + 1) * opt.robots], strict=True))
-            for row in _round(mons, seeds, opt, procs):
+            outcomes = run_episodes(mons, seeds, targets, opt.episode_s, opt.settle_s, 1.0, procs)
+            for ns, o in outcomes.items():
+                row = {"robot": ns, "seed": o.seed, "instruction": o.instruction,
+                       "success": o.success, "sim_time": o.sim_time,
+                       "milestones": [k for k in MILESTONES if o.milestones[k]]}
                 results.append(row)
-                print(f"[fleet eval] round {r} {row['robot']} seed {row['seed']:3d} "
-                      f"{'SUCCESS' if row['success'] else 'fail   '} {row['sim_time']:5.1f} s  "
-                      f"{row['instruction']!r}  milestones {row['milestones']}", flush=True)
+                print(f"[fleet eval] round {r} {ns} seed {o.seed:3d} "
+                      f"{'SUCCESS' if o.success else 'fail   '} {o.sim_time:5.1f} s  "
+                      f"{o.instruction!r}  milestones {row['milestones']}", flush=True)
     finally:
         for m in mons.values():
             m.close()
         procs.stop_all()
     return results
-
-
-
-def _round(mons: dict[str, _Monitor], seeds: dict[str, int], opt: FleetEvalOptions,
-           procs: Children) -> list[dict]:
-    before = {ns: m.get("task").get("episode_id", -1) for ns, m in mons.items()}
-    for i, (ns, m) in enumerate(mons.items()):
-        m.reset(seeds[ns], opt.targets[i % len(opt.targets)] if opt.targets else "")
-    _wait(lambda: all(m.get("task").get("episode_id", -1) != before[ns] for ns, m in mons.items()),
-          30.0, "every robot's reset", procs)
-    tasks = {ns: m.get("task") for ns, m in mons.items()}
-    time.sleep(0.3)  # as the single-robot eval: the node resyncs on the clock jump first
-    t0 = {ns: m.get("clock") for ns, m in mons.items()}
-    for ns, m in mons.items():
-        m.instruct(tasks[ns]["instruction"])
-    placed: dict[str, float] = {}
-    start = time.monotonic()
-    while True:
-        now = {ns: m.get("clock") - t0[ns] for ns, m in mons.items()}
-        for ns, m in mons.items():
-            if ns not in placed and m.get("milestones").get("placed"):
-                placed[ns] = now[ns]
-        done = all(ns in placed and now[ns] - placed[ns] >= opt.settle_s or now[ns] >= opt.episode_s
-                   for ns in mons)
-        if done:
-            break
-        procs.check_alive("the end of a fleet round")
-        if time.monotonic() - start > 4 * opt.episode_s + 60:
-            raise TimeoutError(f"a sim clock stalled: {now}")
-        time.sleep(0.05)
-    rows = []
-    for ns, m in mons.items():
-        ms = m.get("milestones")
-        rows.append({"robot": ns, "seed": seeds[ns], "instruction": tasks[ns].get("instruction", ""),
-                     "success": ns in placed,
-                     "sim_time": placed.get(ns, m.get("clock") - t0[ns]),
-                     "milestones": [k for k in MILESTONES if ms.get(k)]})
-    return rows
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -176,36 +176,53 @@ def evaluate(opt: EvalOptions, progress: bool = True) -> list[EpisodeOutcome]:
 
 
 def _episode(mon: _Monitor, seed: int, opt: EvalOptions, procs: Children) -> EpisodeOutcome:
-    before = mon.get("task").get("episode_id", -1)
-    mon.reset(seed)
-    _wait(lambda: mon.get("task").get("episode_id", -1) != before, 30.0, f"reset to seed {seed}", procs)
-    task = mon.get("task")
+    return run_episodes({"": mon}, {"": seed}, {}, opt.episode_s, opt.settle_s, opt.speed,
+                        procs)[""]
+
+
+def run_episodes(mons: dict[str, _Monitor], seeds: dict[str, int], targets: dict[str, str],
+                 episode_s: float, settle_s: float, speed: float,
+                 procs: Children) -> dict[str, EpisodeOutcome]:
+    """One episode on every monitored robot at once (key: its namespace): each is reset to its
+    seed (and target, where given) and instructed; returns when every robot has placed its
+    cube and settled, or its episode time is up."""
+    before = {k: m.get("task").get("episode_id", -1) for k, m in mons.items()}
+    for k, m in mons.items():
+        m.reset(seeds[k], targets.get(k, ""))
+    what = ", ".join(f"{k or 'robot'} to seed {seeds[k]}" for k in mons)
+    _wait(lambda: all(m.get("task").get("episode_id", -1) != before[k] for k, m in mons.items()),
+          30.0, f"reset of {what}", procs)
+    tasks = {k: m.get("task") for k, m in mons.items()}
     # The sim clock restarts with the episode; the node resyncs on that jump and may miss the
     # bridge's own instruction while it does, so the instruction is sent again shortly after.
     time.sleep(0.3)
-    t0 = mon.get("clock")
+    t0 = {k: m.get("clock") for k, m in mons.items()}
     start_wall = time.monotonic()
-    _wait(lambda: mon.get("clock") - t0 >= 0.3, 30.0, "sim time after reset", procs)
-    mon.instruct(task["instruction"])
-    placed_at = None
+    _wait(lambda: all(m.get("clock") - t0[k] >= 0.3 for k, m in mons.items()), 30.0,
+          "sim time after reset", procs)
+    for k, m in mons.items():
+        m.instruct(tasks[k]["instruction"])
+    placed_at: dict[str, float] = {}
     while True:
-        now = mon.get("clock") - t0
-        ms = mon.get("milestones")
-        if ms.get("placed") and placed_at is None:
-            placed_at = now
-        if placed_at is not None and now - placed_at >= opt.settle_s:
+        now = {k: m.get("clock") - t0[k] for k, m in mons.items()}
+        for k, m in mons.items():
+            if k not in placed_at and m.get("milestones").get("placed"):
+                placed_at[k] = now[k]
+        if all((k in placed_at and now[k] - placed_at[k] >= settle_s) or now[k] >= episode_s
+               for k in mons):
             break
-        if now >= opt.episode_s:
-            break
-        procs.check_alive(f"the end of seed {seed}")
-        if time.monotonic() - start_wall > 4 * opt.episode_s / max(opt.speed, 0.05) + 60:
-            raise TimeoutError(f"seed {seed}: the sim clock stalled at {now:.1f} s")
+        procs.check_alive(f"the end of {what}")
+        if time.monotonic() - start_wall > 4 * episode_s / max(speed, 0.05) + 60:
+            raise TimeoutError(f"{what}: a sim clock stalled at {now} s")
         time.sleep(0.05)
-    ms = mon.get("milestones")
-    return EpisodeOutcome(seed, task.get("target", "?"), task.get("instruction", ""),
-                          bool(ms.get("placed")), {m: bool(ms.get(m)) for m in MILESTONES},
-                          placed_at if placed_at is not None else mon.get("clock") - t0,
-                          _status_dict(mon.get("status")))
+    out = {}
+    for k, m in mons.items():
+        ms, task = m.get("milestones"), tasks[k]
+        out[k] = EpisodeOutcome(seeds[k], task.get("target", "?"), task.get("instruction", ""),
+                                bool(ms.get("placed")), {x: bool(ms.get(x)) for x in MILESTONES},
+                                placed_at.get(k, m.get("clock") - t0[k]),
+                                _status_dict(m.get("status")))
+    return out
 
 
 def summarise(outcomes: list[EpisodeOutcome]) -> dict[str, object]:
