@@ -88,13 +88,9 @@ class Bench:
 
     # --- data -----------------------------------------------------------------------------
     def _batch(self, d, idx):
-        from xr1_policy_node.model.observation import Observation
-        from xr1_policy_node.model.train import TrainBatch
+        from .loop import sample_batch
 
-        obs = [Observation({c: np.asarray(d.images[c][i]) for c in d.images}, d.states[i])
-               for i in idx]
-        return TrainBatch(obs, [d.instructions[d.episode[i]] for i in idx], d.actions[idx],
-                          np.repeat(d.action_mask[None], len(idx), 0))
+        return sample_batch(d, idx)
 
     def _left(self, d, idx) -> np.ndarray:
         from .choice_probe import moving_arm

@@ -75,6 +75,14 @@ def draw_probabilities(episode: np.ndarray, early_frames: int, weight: float) ->
     return w / w.sum()
 
 
+def sample_batch(d: SampleArrays, idx: np.ndarray) -> TrainBatch:
+    """The TrainBatch of samples `idx` of a dataset (views, state, instruction, actions, mask)."""
+    obs = [Observation({cam: np.asarray(d.images[cam][i]) for cam in d.images}, d.states[i])
+           for i in idx]
+    return TrainBatch(obs, [d.instructions[d.episode[i]] for i in idx], d.actions[idx],
+                      np.repeat(d.action_mask[None], len(idx), 0))
+
+
 class FineTuner:
     """Owns model, optimizer and data; `run()` trains until `steps` (resuming if possible)."""
 
@@ -113,11 +121,7 @@ class FineTuner:
 
     # --- batches -------------------------------------------------------------------------
     def batch(self, idx: np.ndarray) -> TrainBatch:
-        d = self.data
-        obs = [Observation({cam: np.asarray(d.images[cam][i]) for cam in d.images}, d.states[i])
-               for i in idx]
-        return TrainBatch(obs, [d.instructions[d.episode[i]] for i in idx], d.actions[idx],
-                          np.repeat(d.action_mask[None], len(idx), 0))
+        return sample_batch(self.data, idx)
 
     # --- checkpoints ---------------------------------------------------------------------
     def save(self, name: str = "last") -> Path:
