@@ -22,29 +22,32 @@ test: setup       ## the whole test suite (what CI runs)
 bench: setup      ## benchmark figures and ratios; also writes bench/results.json
 	$(PY) -m bench
 
-# #15's recipe: the full task (checkpoints/sim_train.yaml = config/sim.yaml + training phrasings),
-# the Markov expert, Qwen3's tokenizer, the release's DiT. Every step resumes after a kill.
-# Review the evaluation before committing its output (checkpoints/README.md).
-train-small: setup  ## record 240 Markov-expert demos of the full task (2 processes), train xr1-small in three stages -> checkpoints/xr1-small
-	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_train.yaml --seeds 3000:3240 \
-	  --noise 0.01 --workers 2 --out build/demos_v3
-	$(PY) -m xr1_policy_node.train --data build/demos_v3 --init xr1-small --out build/train_small/run_v3 \
-	  --cache build/train_small/cache_v3 --steps 7000 --batch-size 16 --lr 1e-3 --seed 0 \
-	  --ckpt-every 500 --val-every 500 --val-episodes 8 --keep-every 2000 --max-minutes 44 \
+# The committed checkpoint's recipe (checkpoints/README.md): the two-slot task
+# (checkpoints/sim_small.yaml, six training phrasings), the Markov expert, Qwen3's tokenizer,
+# the release's DiT. Every step resumes after a kill. Review the evaluation, then copy
+# build/xr1-small to checkpoints/xr1-small.
+train-small: setup  ## record 240 Markov-expert demos of the two-slot task (2 processes), train xr1-small in three stages -> build/xr1-small
+	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_small.yaml --seeds 3000:3240 \
+	  --noise 0.01 --workers 2 --out build/demos_ts
+	# stage 1, the skill: the first 8 frames of every episode drawn 6x as often
+	$(PY) -m xr1_policy_node.train --data build/demos_ts --init xr1-small --out build/train_small/run_ts \
+	  --cache build/train_small/cache_ts --steps 7000 --batch-size 16 --lr 1e-3 --seed 0 \
+	  --ckpt-every 500 --val-every 500 --val-episodes 8 --keep-every 2000 --max-minutes 55 \
 	  --early-frames 8 --early-weight 6 --freeze-embeddings
-	# stage 2, the decision: first frames drawn 1500x (the cube is chosen there; see checkpoints/README.md)
-	$(PY) -m xr1_policy_node.train --data build/demos_v3 --init build/train_small/run_v3/last \
-	  --out build/train_small/run_v3_decision --cache build/train_small/cache_v3 --steps 1000 \
-	  --batch-size 16 --lr 3e-4 --seed 0 --ckpt-every 500 --val-every 500 --val-episodes 8 \
-	  --early-frames 1 --early-weight 1500 --freeze-embeddings
+	# stage 2, the decision: the demos' first frames drawn 1500x (the arm is chosen there)
+	$(PY) -m xr1_policy_node.train --data build/demos_ts --norm-from-init \
+	  --init build/train_small/run_ts/last --out build/train_small/run_ts_decision \
+	  --cache build/train_small/cache_ts_decision --steps 1000 --batch-size 16 --lr 3e-4 --seed 0 \
+	  --ckpt-every 500 --val-every 500 --val-episodes 8 --early-frames 1 --early-weight 1500 \
+	  --freeze-embeddings
 	# stage 3, the skill back: stage 1's sampling at a low learning rate
-	$(PY) -m xr1_policy_node.train --data build/demos_v3 --init build/train_small/run_v3_decision/last \
-	  --out build/train_small/run_v3_polish --cache build/train_small/cache_v3 --steps 1000 \
+	$(PY) -m xr1_policy_node.train --data build/demos_ts --init build/train_small/run_ts_decision/last \
+	  --out build/train_small/run_ts_polish --cache build/train_small/cache_ts --steps 1000 \
 	  --batch-size 16 --lr 1e-4 --seed 0 --ckpt-every 500 --val-every 500 --val-episodes 8 \
-	  --early-frames 8 --early-weight 6 --freeze-embeddings --export build/xr1-small-v3
+	  --early-frames 8 --early-weight 6 --freeze-embeddings --export build/xr1-small --export-noise-scale 0
 
 eval: setup       ## 20 held-out seeds, sim in the loop, with the committed checkpoint -> build/eval
-	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --out build/eval
+	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --phrasings all --out build/eval
 
 lint: setup
 	$(VENV)/bin/ruff check .

@@ -2,7 +2,8 @@
 # reduced randomisation of object poses, so a policy trained from scratch in 45 CPU-minutes can
 # learn it. The two cubes sit in two slots (y about +0.15 and -0.15, +/-2 cm, forced by the
 # 0.3 m minimum separation), in random colour order, so the instruction decides which arm and
-# which slot; x +/-2 cm, yaw +/-0.3 rad, bin jitter +/-1 cm. Everything else is config/sim.yaml.
+# which slot; x +/-2 cm, yaw +/-0.3 rad, bin jitter +/-1 cm; instructions in the six training
+# phrasings of sim_bridge/task.py. Everything else is config/sim.yaml.
 sim_bridge:
   ros__parameters:
     scene_file: "sim_bridge/assets/pick_place.xml"
@@ -20,6 +21,7 @@ sim_bridge:
     position_tolerance: 1.0e-06
     task: "pick_place"
     publish_instruction: true
+    phrasings: "train"            # the six training phrasings; eval adds the held-out ones
     episode_timeout_s: 60.0
     cube_x_min: 0.4
     cube_x_max: 0.44

@@ -8,15 +8,12 @@ attention kernels' reduction order, nothing else; measured max difference ~1e-6)
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 import torch
 
 from xr1_policy_node.model import NonFiniteActionError, NormStats, Observation, Policy
 from xr1_policy_node.model.config import XR1Config
-from xr1_policy_node.model.modeling import XR1Model
 from xr1_policy_node.model.prompt import Preprocessor
 
 from .conftest import make_model, make_obs
@@ -37,30 +34,9 @@ def _norm(cfg: XR1Config) -> NormStats:
                      rng.uniform(0.5, 2, (cfg.chunk_size, cfg.action_dim)))
 
 
-def _legacy_model(cfg: XR1Config) -> XR1Model:
-    """The earlier DiT starts at zero output (adaLN-Zero): give its output path weights."""
-    torch.manual_seed(0)
-    model = XR1Model(cfg).eval()
-    gen = torch.Generator().manual_seed(1)
-    ex = model.action_expert
-    with torch.no_grad():
-        params = [*ex.action_out.parameters(), *ex.modulation.parameters(),
-                  *ex.final_modulation.parameters(), *(layer.ada_table for layer in ex.layers)]
-        for p in params:
-            p.copy_(torch.randn(p.shape, generator=gen) * 0.2)
-    return model
-
-
-@pytest.fixture(scope="module", params=["release_dit", "legacy_dit"])
-def policy(request, cfg, tokenizer):
-    if request.param == "legacy_dit":
-        cfg = cfg.replace(dit=dataclasses.replace(cfg.dit, cond_dim=32))
-        model = _legacy_model(cfg)
-        assert cfg.legacy_dit
-    else:
-        model = make_model(cfg, seed=11)
-        assert not cfg.legacy_dit
-    return Policy(model, _norm(cfg), Preprocessor(cfg, tokenizer))
+@pytest.fixture(scope="module")
+def policy(cfg, tokenizer):
+    return Policy(make_model(cfg, seed=11), _norm(cfg), Preprocessor(cfg, tokenizer))
 
 
 def _requests(cfg: XR1Config):

@@ -173,6 +173,30 @@ def test_bad_config_json(ckpt, tmp_path):
         load_checkpoint(d)
 
 
+def test_format_1_the_earlier_dit_is_refused_with_what_to_do(ckpt, tmp_path):
+    """xr1's earlier DiT is gone (one DiT, the release's): its checkpoints say so, not a shape error."""
+    d = _copy(ckpt, tmp_path)
+    doc = json.loads((ckpt / "config.json").read_text())
+    doc["format_version"] = 1
+    (d / "config.json").write_text(json.dumps(doc))
+    with pytest.raises(CheckpointError, match=r"config\.json: format_version 1 \(xr1's earlier DiT, "
+                                              r"no longer served: retrain"):
+        load_checkpoint(d)
+    doc["format_version"] = 3
+    (d / "config.json").write_text(json.dumps(doc))
+    with pytest.raises(CheckpointError, match=r"format_version 3, expected 2"):
+        load_checkpoint(d)
+    # format 2 written while both DiTs existed carries dit.cond_dim 0 (the release's): still loads
+    doc = json.loads((ckpt / "config.json").read_text())
+    doc["config"]["dit"]["cond_dim"] = 0
+    (d / "config.json").write_text(json.dumps(doc))
+    assert load_checkpoint(d)[0].cfg == load_checkpoint(ckpt)[0].cfg
+    doc["config"]["dit"]["cond_dim"] = 32
+    (d / "config.json").write_text(json.dumps(doc))
+    with pytest.raises(CheckpointError, match=r"config\.dit: unknown keys \['cond_dim'\]"):
+        load_checkpoint(d)
+
+
 def test_norm_stats_mismatch(ckpt, tmp_path, cfg):
     d = _copy(ckpt, tmp_path)
     stats = load_file(str(d / "norm_stats.safetensors"))

@@ -44,12 +44,25 @@ def test_noise_override_is_a_copy_and_leaves_the_checkpoint_alone():
 
 @pytest.mark.slow
 def test_committed_checkpoint_completes_an_episode_in_lock_step():
-    """The committed checkpoint on its two-slot task, 0.1 s modelled latency: seed 0 succeeds
-    (its node evaluation succeeds on it too) with every milestone, chunks spliced throughout."""
+    """The committed checkpoint on its two-slot task with its serving params (no clean prefix,
+    noise 0: checkpoints/README.md), 0.1 s modelled latency: seed 0 succeeds with every
+    milestone, chunks spliced throughout."""
     opt = LockstepOptions(str(CKPT), sim_config="checkpoints/sim_small.yaml",
                           node_config="checkpoints/node_small.yaml", seeds=(0,), latency_s=0.1)
     [o] = evaluate(opt, progress=lambda _: None)
     assert o.success, o
     assert all(o.milestones.values())
     assert o.chunks >= 5 and np.isfinite(o.jerk_rms)
-    assert o.instruction == f"put the {o.target} cube in the bin"
+    assert o.target in o.instruction.split()
+    assert o.prefix_steps and max(o.prefix_steps) == 0  # the prefix is off in these params
+
+
+@pytest.mark.slow
+def test_with_the_default_params_the_model_gets_a_clean_prefix_in_steady_state():
+    """config/node.yaml (max_prefix_steps 6), the served loop: the first request of an episode
+    has nothing committed, every later one hands the model 1..6 committed actions."""
+    opt = LockstepOptions(str(CKPT), sim_config="checkpoints/sim_small.yaml", seeds=(1,),
+                          latency_s=0.1, episode_s=4.0)
+    [o] = evaluate(opt, progress=lambda _: None)
+    assert len(o.prefix_steps) >= 4, o
+    assert 1 <= min(o.prefix_steps) and max(o.prefix_steps) <= 6, o.prefix_steps

@@ -34,7 +34,8 @@ def test_samples_are_the_expert_commands_with_views_state_and_masks(tiny_demo):
     ep = _read(path)
     n = len(published)
     assert n == FRAMES and len(ep) == n
-    assert ep.instruction == spec.instruction == f"put the {spec.target} cube in the bin"
+    # one of the task's training phrasings (checkpoints/sim_small.yaml), naming the target
+    assert ep.instruction == spec.instruction and spec.target in spec.instruction.split()
     for cam in ("ego", "left_wrist", "right_wrist"):
         assert ep.images[cam].shape == (n, 224, 224, 3) and ep.images[cam].dtype == np.uint8
         assert ep.images[cam].std() > 5  # a rendered scene, not a blank frame

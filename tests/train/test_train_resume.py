@@ -79,13 +79,16 @@ def test_training_cli_from_a_checkpoint_dir_exports_a_servable_policy(tiny_demo,
     # failed episodes are kept out by default; this 12-frame demo never placed the cube
     with pytest.raises(DatasetError, match="failed episode"):
         main(args)
-    assert main([*args, "--include-failed"]) == 0
+    assert main([*args, "--include-failed", "--export-noise-scale", "0"]) == 0
     policy = Policy.from_checkpoint(tmp_path / "policy")
+    assert policy.cfg.noise_scale == 0.0  # served from the prior's mean, as exported
     rng = np.random.default_rng(0)
     obs = Observation({c: rng.integers(0, 255, (224, 224, 3), dtype=np.uint8)
                        for c in ("ego", "left_wrist", "right_wrist")}, np.zeros(38))
     out = policy.infer(obs, spec.instruction)
     assert out.actions.shape == (30, 19) and np.all(np.isfinite(out.actions))
+    # noise 0: the same observation gives the same chunk without a seed
+    assert np.array_equal(out.actions, policy.infer(obs, spec.instruction).actions)
 
 
 def test_a_later_stage_can_keep_its_init_norm_stats_and_take_short_bags(tiny_demo, tmp_path):

@@ -1,7 +1,8 @@
 """The committed checkpoint, served by the unchanged policy node, completes the sim task.
 
-Bridge and node run as real processes over rclpy (the eval command's machinery); 5 held-out
-seeds (the training demos used seeds 1000+), the instruction naming the target cube.
+Bridge and node run as real processes over rclpy (the eval command's machinery), with the
+checkpoint's serving params (checkpoints/node_small.yaml); 5 held-out seeds (the training
+demos used seeds 3000+), the instruction naming the target cube in a training phrasing.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ def test_committed_checkpoint_succeeds_on_3_of_5_seeded_episodes(tmp_path):
     print(table(outcomes, summary))
     assert len(outcomes) == 5
     assert sum(o.success for o in outcomes) >= 3, table(outcomes, summary)
-    # the instruction decides: the cube that was placed is the one it named
+    # the instruction decides: the cube that was placed is the one it named (in one of the
+    # task's training phrasings)
     for o in outcomes:
-        assert o.instruction == f"put the {o.target} cube in the bin"
+        assert o.target in o.instruction.split(), o.instruction

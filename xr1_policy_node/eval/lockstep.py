@@ -56,6 +56,8 @@ class LockstepOutcome:
     jerk_rms: float  # rad/s^3 over the commanded arm joints, the whole episode
     jerk_at_splice: float  # rad/s^3, mean of the largest |jerk| within 3 ticks of each splice
     faults: tuple[str, ...]
+    # committed actions handed to the model with each request after the first (the clean prefix)
+    prefix_steps: tuple[int, ...] = ()
 
 
 def jerk_figures(positions: np.ndarray, splices: list[int], dt: float) -> tuple[float, float]:
@@ -128,16 +130,24 @@ def evaluate(opt: LockstepOptions, progress=print) -> list[LockstepOutcome]:
                 sup = WorkerSupervisor(lambda: worker, node_cfg.inference_timeout_s, 120.0)
                 ctl = Controller(replace(node_cfg, checkpoint=ckpt),
                                  MotionStage(desc, node_cfg.control_dt), sup)
-                outcomes.append(_episode(sim, renderer, ctl, clock, seed, opt, names, pidx,
-                                         sim_cfg.camera_rate_hz))
-                o = outcomes[-1]
+                worker.submitted.clear()  # this episode's requests only (they hold images)
+                o = _episode(sim, renderer, ctl, clock, seed, opt, names, pidx,
+                             sim_cfg.camera_rate_hz)
+                o.prefix_steps = tuple(_prefix_len(r) for r in worker.submitted[1:])
+                outcomes.append(o)
                 progress(f"[lockstep] seed {seed:3d} {o.target:5s} "
                          f"{'SUCCESS' if o.success else 'fail   '} {o.sim_time:5.1f} s  "
                          f"milestones {[m for m in MILESTONES if o.milestones.get(m)]}  "
-                         f"chunks {o.chunks}  jerk rms {o.jerk_rms:.0f} splice {o.jerk_at_splice:.0f}")
+                         f"chunks {o.chunks}  jerk rms {o.jerk_rms:.0f} splice {o.jerk_at_splice:.0f}  "
+                         f"prefix {np.mean(o.prefix_steps) if o.prefix_steps else 0:.1f}")
         finally:
             renderer.close()
     return outcomes
+
+
+def _prefix_len(req) -> int:
+    actions = getattr(req, "prefix_actions", None)
+    return 0 if actions is None else len(actions)
 
 
 def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, pidx,
@@ -185,15 +195,16 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
 
 def summary_table(rows: dict[str, list[LockstepOutcome]]) -> str:
     """Markdown: one line per setting (success, mean time to success, jerk)."""
-    out = ["| setting | success | mean s to success | jerk rms | jerk at splices | "
-           + " | ".join(MILESTONES) + " |", "|---|---|---|---|---|" + "---|" * len(MILESTONES)]
+    out = ["| setting | success | mean s to success | jerk rms | jerk at splices | mean prefix | "
+           + " | ".join(MILESTONES) + " |", "|---|---|---|---|---|---|" + "---|" * len(MILESTONES)]
     for name, oc in rows.items():
         ok = [o for o in oc if o.success]
         t = f"{np.mean([o.sim_time for o in ok]):.1f}" if ok else "-"
         marks = " | ".join(str(sum(o.milestones[k] for o in oc)) for k in MILESTONES)
         out.append(f"| {name} | {len(ok)} / {len(oc)} | {t} | "
                    f"{np.nanmean([o.jerk_rms for o in oc]):.0f} | "
-                   f"{np.nanmean([o.jerk_at_splice for o in oc]):.0f} | {marks} |")
+                   f"{np.nanmean([o.jerk_at_splice for o in oc]):.0f} | "
+                   f"{np.mean([s for o in oc for s in o.prefix_steps] or [0]):.1f} | {marks} |")
     return "\n".join(out)
 
 

@@ -28,7 +28,7 @@ from .prompt import load_tokenizer
 
 FORMAT = "xr1-policy"
 FORMAT_VERSION = 2  # 2: the release's DiT
-LEGACY_VERSIONS = (1,)  # xr1's earlier DiT: still served (model/legacy_dit.py), never written
+RETIRED_VERSIONS = {1: "xr1's earlier DiT, no longer served: retrain (make train-small) or convert"}
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
 INDEX_FILE = "model.safetensors.index.json"
@@ -55,8 +55,6 @@ def save_checkpoint(out: Path | str, model: XR1Model, norm: NormStats,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     norm.check_shapes(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
-    if cfg.legacy_dit:
-        raise CheckpointError("xr1's earlier DiT is served, never written: train on the release's")
     (out / CONFIG_FILE).write_text(json.dumps(
         {"format": FORMAT, "format_version": FORMAT_VERSION, "config": cfg.to_dict()},
         indent=2, sort_keys=True) + "\n")
@@ -100,15 +98,17 @@ def load_config(ckpt: Path | str) -> XR1Config:
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not an {FORMAT} config (missing format: {FORMAT!r})")
     version = doc.get("format_version")
-    if version != FORMAT_VERSION and version not in LEGACY_VERSIONS:
+    if version in RETIRED_VERSIONS:
+        raise CheckpointError(f"{path}: format_version {version} ({RETIRED_VERSIONS[version]})")
+    if version != FORMAT_VERSION:
         raise CheckpointError(f"{path}: format_version {version!r}, expected {FORMAT_VERSION}")
+    dit = doc["config"].get("dit") if isinstance(doc.get("config"), dict) else None
+    if isinstance(dit, dict) and dit.get("cond_dim") == 0:
+        del dit["cond_dim"]  # format 2 written while the earlier DiT existed: 0 meant the release's
     try:
         cfg = XR1Config.from_dict(doc.get("config"), source=f"{path}: config")
     except ConfigError as e:
         raise CheckpointError(str(e)) from e
-    if (version in LEGACY_VERSIONS) != cfg.legacy_dit:
-        raise CheckpointError(f"{path}: format_version {version} does not match its DiT config "
-                              f"(dit.cond_dim {cfg.dit.cond_dim})")
     return cfg
 
 

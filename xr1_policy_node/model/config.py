@@ -70,18 +70,13 @@ class DiTConfig:
     num_attention_heads: int  # query heads (the release: d / 128)
     num_layers: int = 0  # 0: as many as the VLM; fewer pair with the VLM's last layers
     time_freq_dim: int = 256  # sinusoidal features of tau
-    # > 0 only in format-1 checkpoints: xr1's earlier DiT with this timestep width
-    # (model/legacy_dit.py, served, never trained); 0: the release's DiT
-    cond_dim: int = 0
 
     def __post_init__(self) -> None:
         for name in ("hidden_size", "intermediate_size", "num_attention_heads", "time_freq_dim"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"dit.{name} must be > 0, got {getattr(self, name)}")
-        if self.num_layers < 0 or self.cond_dim < 0:
-            raise ConfigError("dit.num_layers and dit.cond_dim must be >= 0")
-        if self.cond_dim and self.num_layers:
-            raise ConfigError("dit.cond_dim (the earlier DiT) takes no num_layers")
+        if self.num_layers < 0:
+            raise ConfigError(f"dit.num_layers must be >= 0, got {self.num_layers}")
         if self.hidden_size % self.num_attention_heads:
             raise ConfigError(f"dit.hidden_size {self.hidden_size} is not a multiple of "
                               f"num_attention_heads {self.num_attention_heads}")
@@ -243,11 +238,6 @@ class XR1Config:
     @property
     def num_layers(self) -> int:
         return int(self.text["num_hidden_layers"])
-
-    @property
-    def legacy_dit(self) -> bool:
-        """xr1's earlier DiT (format-1 checkpoints), not the release's."""
-        return self.dit.cond_dim > 0
 
     @property
     def dit_layers(self) -> int:

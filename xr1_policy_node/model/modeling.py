@@ -19,7 +19,6 @@ from .choice import ChoiceHead
 from .config import XR1Config
 from .dit import KV, ActionExpert
 from .flow import euler_integrate
-from .legacy_dit import LegacyActionExpert
 from .prompt import PrefixInputs
 
 TORCH_DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16, "float16": torch.float16}
@@ -65,11 +64,8 @@ class XR1Model(nn.Module):
             self.lm_head.weight = self.model.language_model.embed_tokens.weight
         self.choice_head = (ChoiceHead(cfg.choice, text.hidden_size, cfg.state_dim, cfg.chunk_size,
                                        cfg.action_dim) if cfg.choice.num_candidates else None)
-        if cfg.legacy_dit:  # format-1 checkpoints only (model/legacy_dit.py)
-            self.action_expert = LegacyActionExpert(cfg.dit, text, cfg.action_dim, cfg.state_dim)
-        else:
-            self.action_expert = ActionExpert(cfg.dit, text, cfg.action_dim, cfg.state_dim,
-                                              position_gap=cfg.position_gap)
+        self.action_expert = ActionExpert(cfg.dit, text, cfg.action_dim, cfg.state_dim,
+                                          position_gap=cfg.position_gap)
         # The release multiplies the DiT's input actions by the action mask (absent dims -> 0).
         self.register_buffer("action_mask", torch.tensor(cfg.action_loss_mask, dtype=torch.float32),
                              persistent=False)
@@ -122,21 +118,9 @@ class XR1Model(nn.Module):
                  prefix_len: torch.Tensor | int = 0, action_mask: torch.Tensor | None = None,
                  hidden: torch.Tensor | None = None) -> torch.Tensor:
         """DiT velocity (B, H, D); tau (B,); zero on the first prefix_len (clean) actions."""
-        if self.cfg.legacy_dit:
-            return self._legacy_velocity(prefix, state, noisy, tau, prefix_len)
         mask = self.action_mask if action_mask is None else action_mask
         return self.action_expert(state.to(self.dtype), noisy.to(self.dtype), tau, prefix.kv,
                                   prefix.start_pos, prefix.ctx_mask, prefix_len, mask, hidden)
-
-    def _legacy_velocity(self, prefix: Prefix, state, noisy, tau, prefix_len) -> torch.Tensor:
-        """The earlier DiT conditions per token: the clean prefix at tau = 1, the rest at tau."""
-        b, h = noisy.shape[:2]
-        plen = torch.as_tensor(prefix_len, device=noisy.device).expand(b)
-        tau_tokens = tau.float()[:, None].expand(b, h).clone()
-        tau_tokens[torch.arange(h, device=noisy.device)[None] < plen[:, None]] = 1.0
-        v = self.action_expert(state.to(self.dtype), noisy.to(self.dtype), tau_tokens, prefix.kv,
-                               prefix.start_pos, prefix.ctx_mask)
-        return v * (torch.arange(h, device=v.device)[None] >= plen[:, None])[..., None].to(v.dtype)
 
     def compile_dit(self, **options) -> None:
         """torch.compile the DiT step of the fast path (static shapes: one compile per prompt
@@ -192,7 +176,7 @@ class XR1Model(nn.Module):
             if prefix_len.shape != (noise.shape[0],) or int(prefix_len.max()) > plen or int(prefix_len.min()) < 0:
                 raise ValueError(f"prefix_len {prefix_len.tolist()} must be (B,) lengths in [0, {plen}]")
             plen = prefix_len.to(noise.device)
-        if recompute_prefix or not fast or self.cfg.legacy_dit:  # eager: a full DiT pass a step
+        if recompute_prefix or not fast:  # eager: a full DiT pass a step
             def field(x: torch.Tensor, tau: torch.Tensor, step: int) -> torch.Tensor:
                 p = self.encode_prefix(inputs, state) if recompute_prefix else prefix
                 return self.velocity(p, state, x, tau, plen).float()

@@ -108,9 +108,6 @@ class Trainer:
 
     def losses(self, batch: TrainBatch) -> dict[str, torch.Tensor]:
         cfg, model = self.cfg, self.model
-        if cfg.legacy_dit:
-            raise ValueError("xr1's earlier DiT (format-1 checkpoints) is served, not trained: "
-                             "train on the release's DiT (a preset, or init --vlm-from)")
         inputs, state, acts, dim_mask = self._inputs(batch)
         b, h, d = acts.shape
         n = cfg.flow_samples_per_vlm_pass

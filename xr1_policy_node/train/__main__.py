@@ -92,6 +92,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="xr1-small's view size in pixels, a multiple of 32 (0: the preset's 64)")
     p.add_argument("--out", required=True, help="training directory (resumes when it has last/)")
     p.add_argument("--export", default=None, help="copy the final policy checkpoint here")
+    p.add_argument("--export-noise-scale", type=float, default=None,
+                   help="the exported checkpoint's noise_scale at inference (default: the "
+                        "preset's 1, a sample of the flow; 0 integrates from the prior's mean)")
     p.add_argument("--cache", default=None, help="dataset cache directory (.npy, reused)")
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--batch-size", type=int, default=16)
@@ -157,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = {"step": tuner.step, "checkpoint": str(last), "loss": final.get("total"),
                "val_mse": next((h["val_mse"] for h in reversed(tuner.history) if "val_mse" in h), None)}
     if args.export:
-        export(last, Path(args.export), out)
+        export(last, Path(args.export), out, args.export_noise_scale)
         summary["export"] = args.export
     print(json.dumps(summary), flush=True)
     return 0
@@ -174,11 +177,15 @@ def _without_prefix(init: Path, out: Path) -> Path:
     return dst
 
 
-def export(last: Path, dst: Path, out: Path) -> None:
+def export(last: Path, dst: Path, out: Path, noise_scale: float | None = None) -> None:
     dst.mkdir(parents=True, exist_ok=True)
     for name in POLICY_FILES:
         if (last / name).exists():
             shutil.copy2(last / name, dst / name)
+    if noise_scale is not None:
+        doc = json.loads((dst / "config.json").read_text())
+        doc["config"]["noise_scale"] = float(noise_scale)
+        (dst / "config.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
     for name in ("loss.png",):
         if (out / name).exists():
             shutil.copy2(out / name, dst / name)
