@@ -130,7 +130,9 @@ def main(argv: list[str] | None = None) -> int:
                                          "else config/sim.yaml")
     ap.add_argument("--node-config", help="default: checkpoints/node_small.yaml for xr1-small, "
                                           "else config/node.yaml")
-    ap.add_argument("--duration", type=float, default=30.0, help="wall seconds to run")
+    ap.add_argument("--duration", type=float, default=60.0,
+                    help="wall seconds to run after the instruction (it stops at success; the "
+                         "first chunks after start-up are slow, and a seed needs 11-20 s of sim time)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--instruction", help="default: the instruction of the sim's task")
     ap.add_argument("--node-arg", action="append", default=[],
