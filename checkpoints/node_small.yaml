@@ -28,6 +28,7 @@ xr1_policy_node:
     max_instruction_bytes: 1024
     dry_run: false
     worker: "process"            # process | thread
+    cameras_in_worker: true      # the process worker subscribes to the cameras itself
     inference_extra_delay_s: 0.0
     control_priority: 50         # SCHED_FIFO of the wall-clock control thread; 0: normal
     worker_nice: 0               # 1..19: the inference worker yields the CPU (see NodeConfig)

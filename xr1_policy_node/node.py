@@ -59,8 +59,11 @@ LIVE_PARAMETERS = ("dry_run", "degrade_policy", "trigger_remaining", "max_prefix
 CLOCK_STALL_S = 1.0  # wall seconds without the node clock moving = a stalled /clock
 
 
-def make_supervisor(cfg: NodeConfig, desc_path: str, slots: int = 1) -> WorkerSupervisor:
-    """The worker of a node; `slots`: robots whose requests one batch holds (fleet role)."""
+def make_supervisor(cfg: NodeConfig, desc_path: str, slots: int = 1,
+                    camera_topics: dict[str, str] | None = None,
+                    camera_node: tuple[str, str] = ("xr1_camera_feed", "/")) -> WorkerSupervisor:
+    """The worker of a node; `slots`: robots whose requests one batch holds (fleet role);
+    `camera_topics` (resolved names): the process worker subscribes to the cameras itself."""
     spec = PolicySpec(robot_description=desc_path, checkpoint=resolve_path(cfg.checkpoint),
                       scripted=cfg.scripted_policy, extra_delay_s=cfg.inference_extra_delay_s,
                       solve_only=cfg.role == "executor", torch_threads=cfg.torch_threads,
@@ -70,7 +73,8 @@ def make_supervisor(cfg: NodeConfig, desc_path: str, slots: int = 1) -> WorkerSu
     def factory():
         if cfg.worker == "thread":
             return ThreadWorker(spec)
-        return ProcessWorker(spec, keys, (cfg.image_height, cfg.image_width), slots)
+        return ProcessWorker(spec, keys, (cfg.image_height, cfg.image_width), slots,
+                             camera_topics, camera_node)
 
     return WorkerSupervisor(factory, cfg.inference_timeout_s, cfg.worker_start_timeout_s)
 
@@ -108,8 +112,11 @@ class PolicyNode(LifecycleNode):
 
         self._inputs = ControllerInputs(lambda: self.ctl, self._lock, self._names, self._now,
                                         self._stamp, self.get_logger())
+        # Images go to the process worker directly (cameras_in_worker), or through this node.
+        self._worker_cameras = (cfg.role != "executor" and cfg.worker == "process"
+                                and cfg.cameras_in_worker)
         subscribe_inputs(self, "", self._inputs, self._on_estop, inputs, control,
-                         cameras=cfg.role != "executor")
+                         cameras=cfg.role != "executor" and not self._worker_cameras)
         self._traj_pub = self._twist_pub = self._chunk_pub = None
         if drives:
             self._traj_pub = self.create_publisher(JointTrajectory, topics.JOINT_TRAJECTORY,
@@ -155,7 +162,8 @@ class PolicyNode(LifecycleNode):
         cfg, desc = self.cfg, self._desc
         with self._lock:
             self.ctl = Controller(cfg, MotionStage(desc, cfg.control_dt),
-                                  make_supervisor(cfg, self._desc_path), layout_version=self._layout)
+                                  make_supervisor(cfg, self._desc_path, **self._camera_feed()),
+                                  layout_version=self._layout)
         self.get_logger().info("configured: worker starting "
                                f"({cfg.scripted_policy or cfg.checkpoint or 'executor'})")
         return TransitionCallbackReturn.SUCCESS
@@ -216,6 +224,14 @@ class PolicyNode(LifecycleNode):
             ctl.worker.close()
 
     # ------------------------------------------------------------------ helpers
+    def _camera_feed(self) -> dict:
+        """The worker's camera subscriptions: this node's topic names, namespace and remaps
+        applied, and a node of its own beside this one."""
+        if not self._worker_cameras:
+            return {}
+        return {"camera_topics": {k: self.resolve_topic_name(t) for k, t in topics.CAMERAS.items()},
+                "camera_node": (f"{self.get_name()}_cameras", self.get_namespace())}
+
     def _bad_input(self, source: str, code: str, detail: str, now: float) -> None:
         self._inputs.bad_input(source, code, detail, now)
 

@@ -18,10 +18,11 @@ import pytest
 
 from xr1_policy_node.kinematics import RobotDescription
 from xr1_policy_node.kinematics.names import ROBOT_YAML
+from xr1_policy_node.runtime.camera_feed import FrameError, FrameStore
 from xr1_policy_node.runtime.config import NodeConfig
 from xr1_policy_node.runtime.controller import Controller
-from xr1_policy_node.runtime.inline_worker import InlineWorker
-from xr1_policy_node.runtime.jobs import PolicySpec
+from xr1_policy_node.runtime.inline_worker import InlineFeedWorker, InlineWorker
+from xr1_policy_node.runtime.jobs import InferRequest, PolicySpec
 from xr1_policy_node.runtime.modes import Mode
 from xr1_policy_node.runtime.motion import MotionStage
 from xr1_policy_node.runtime.observation import CAMERA_KEYS
@@ -40,11 +41,12 @@ class Rig:
     """Controller + worker + a robot that reaches every command exactly.
 
     worker "inline" (default): fake time, answers after `latency` + inference_extra_delay_s;
+    "inline_feed": the same, keeping the camera frames itself (cameras_in_worker);
     "thread" / "process": the real workers, in real time."""
 
     def __init__(self, scripted="wave", worker="inline", latency=0.04, checkpoint="",
                  **cfg_changes) -> None:
-        self.fake = worker == "inline"
+        self.fake = worker in ("inline", "inline_feed")
         scripted = "" if checkpoint else scripted
         self.cfg = NodeConfig(scripted_policy=scripted, checkpoint=checkpoint, image_width=32,
                               image_height=32, worker="thread" if self.fake else worker,
@@ -53,7 +55,15 @@ class Rig:
                           checkpoint=checkpoint,
                           extra_delay_s=0.0 if self.fake else self.cfg.inference_extra_delay_s)
         delay = latency + self.cfg.inference_extra_delay_s
+        self.feed: InlineFeedWorker | None = None
+        self.heard: dict[int, float] = {}  # frame seq -> stamp, with the feed worker
+
+        def feed_worker():
+            self.feed = InlineFeedWorker(spec, self.now, delay, CAMERA_KEYS, (32, 32))
+            return self.feed
+
         factory = {"inline": lambda: InlineWorker(spec, self.now, delay),
+                   "inline_feed": feed_worker,
                    "thread": lambda: ThreadWorker(spec),
                    "process": lambda: ProcessWorker(spec, CAMERA_KEYS, (32, 32))}[worker]
         self.t = 0.0  # fake time
@@ -84,7 +94,10 @@ class Rig:
             self.ctl.on_joint_state(self.q, t, t)
             if self.tick_count % 3 == 0:
                 for k in self.cameras:
-                    self.ctl.on_image(k, IMG, t, t)
+                    if self.feed is not None:
+                        self.heard[self.feed.hear(k, IMG, t)] = t
+                    else:
+                        self.ctl.on_image(k, IMG, t, t)
             cmd = self.ctl.tick(t)
             self.tick_count += 1
             if cmd is not None:
@@ -209,8 +222,9 @@ def test_estop_stops_within_one_tick_and_latches(rig_factory):
     assert rig.mode() == Mode.RUNNING
 
 
-def test_camera_drop_holds_within_staleness_and_recovers(rig_factory):
-    rig = rig_factory()
+@pytest.mark.parametrize("worker", ["inline", "inline_feed"])
+def test_camera_drop_holds_within_staleness_and_recovers(rig_factory, worker):
+    rig = rig_factory(worker=worker)
     rig.ctl.on_instruction(b"wave", rig.now())
     rig.run(3.0)
     t_drop = rig.now()
@@ -377,6 +391,48 @@ def test_bad_joint_state_and_images_are_faults_not_crashes(rig_factory):
     rig.ctl.on_image("ego", np.zeros((10, 10, 3), np.uint8), t, t)
     f = rig.ctl.faults(t)
     assert "bad_joint_state" in f and "bad_image:ego" in f
+
+
+def test_with_the_worker_keeping_the_frames_requests_name_them_and_chunks_run(rig_factory):
+    rig = rig_factory(worker="inline_feed")
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(3.0)
+    assert rig.mode() == Mode.RUNNING
+    reqs = [r for r in rig.feed.submitted if isinstance(r, InferRequest)]
+    assert len(reqs) >= 5 and rig.ctl.status(rig.now()).chunks_received >= 5
+    camera_period = 3 * rig.cfg.control_dt  # the rig's cameras: every third tick
+    for r in reqs:  # no image went with any request: the worker had them, named by seq
+        assert r.images == {} and set(r.frames) == set(CAMERA_KEYS)
+        for seq in r.frames.values():  # the newest frames, matching the request's state
+            assert 0.0 <= r.stamp - rig.heard[seq] < camera_period + 1e-9
+    _check_continuous(rig.log)
+
+
+def test_a_frame_lost_in_the_worker_is_an_event_and_the_request_is_sent_again(rig_factory):
+    rig = rig_factory(worker="inline_feed")
+    rig.ctl.on_instruction(b"wave", rig.now())
+    rig.run(2.0)
+    received = rig.ctl.status(rig.now()).chunks_received
+    n_req = len(rig.feed.submitted)
+    rig.feed.store = FrameStore(CAMERA_KEYS, (32, 32, 3))  # every kept frame is gone
+    rig.run(0.5, until=lambda r: "frame_lost" in r.ctl.faults(r.now()))
+    faults = rig.ctl.faults(rig.now())
+    assert "frame_lost" in faults and rig.mode() != Mode.HOLDING
+    rig.run(2.0)
+    assert rig.mode() == Mode.RUNNING  # never latched: the next frames serve the next request
+    assert len(rig.feed.submitted) > n_req + 1
+    assert rig.ctl.status(rig.now()).chunks_received > received
+
+
+def test_a_bad_image_the_worker_heard_is_that_cameras_fault(rig_factory):
+    rig = rig_factory(worker="inline_feed")
+    rig.run(0.3)
+    t = rig.now()
+    rig.ctl.on_frames([FrameError("right_wrist", "bad_image:right_wrist", "expected uint8")], t)
+    assert "bad_image:right_wrist" in rig.ctl.faults(t)
+    rig.run(0.1)  # a good frame of that camera clears the rejection
+    assert "bad_image:right_wrist" in rig.ctl.faults(rig.now())  # still shown as an event
+    assert rig.ctl.buffer.faults(rig.now()) == []
 
 
 def test_counters_reach_the_diagnostics_message(rig_factory):

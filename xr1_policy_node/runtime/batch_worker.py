@@ -197,6 +197,9 @@ class BatchPort:
         res, self._result = self._result, None
         return res
 
+    def take_camera_events(self) -> list:
+        return []  # the fleet node hands each robot's images over with its request
+
     def close(self, timeout: float = 0.0) -> None:
         """This robot leaves; the worker stays (BatchFront.close stops it)."""
         self.closed = True

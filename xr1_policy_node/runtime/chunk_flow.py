@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from xr1_policy_node.runtime.chunk import Chunk
 from xr1_policy_node.runtime.executor import Executor
-from xr1_policy_node.runtime.faults import FaultBook
+from xr1_policy_node.runtime.faults import MODEL_FAULTS, FaultBook
 from xr1_policy_node.runtime.inference_loop import Taken
 from xr1_policy_node.runtime.motion import MotionStage
 from xr1_policy_node.runtime.scheduler import ChunkScheduler
@@ -30,9 +30,12 @@ class ChunkFlow:
     def take(self, taken: Taken, wanted: bool, clock_scale: float, now: float) -> None:
         """``wanted``: an episode runs, nothing holds the robot (else good chunks are
         counted as dropped)."""
-        if taken.error:
+        if taken.error in MODEL_FAULTS:
             self.book.latch(taken.error, taken.detail)
             self.drop()
+            return
+        if taken.error:  # the observation was lost in the worker (frame_lost): retried
+            self.book.event(taken.error, taken.detail, now)
             return
         if taken.dropped:
             self.scheduler.count_dropped()

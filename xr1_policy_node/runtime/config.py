@@ -86,6 +86,10 @@ class NodeConfig:
     # Where inference runs: "process" (own process, images via shared memory) or "thread"
     # (same process; only for comparison in the benchmark: it holds the GIL).
     worker: str = "process"
+    # The process worker subscribes to the cameras itself, so images never enter the process
+    # that ticks at 100 Hz (runtime/camera_feed.py). false: the node subscribes and hands the
+    # images over through shared memory. The thread worker and the fleet role always do that.
+    cameras_in_worker: bool = True
     # Extra delay added after each inference [s]: emulates a slower accelerator in tests.
     inference_extra_delay_s: float = 0.0
     # CPU threads torch may use for inference (0: torch's default, one per core). 1 by default:

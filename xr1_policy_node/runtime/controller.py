@@ -13,8 +13,11 @@ collect until ``take_published()``, for the node to send from its executor threa
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
+from xr1_policy_node.runtime.camera_feed import FrameError
 from xr1_policy_node.runtime.chunk import Chunk
 from xr1_policy_node.runtime.chunk_flow import ChunkFlow
 from xr1_policy_node.runtime.chunk_intake import ChunkIntake
@@ -74,6 +77,19 @@ class Controller:
                 self.buffer.put_image(key, image, stamp, now)
             except ValueError as e:
                 self.book.event(f"bad_image:{key}", str(e), now)
+
+    def on_frames(self, events, now: float) -> None:
+        """Frames the worker's own camera feed received (FrameInfo) and camera messages it
+        could not use (FrameError); receive times become node time by their age."""
+        mono = time.monotonic()
+        for ev in events:
+            if isinstance(ev, FrameError):
+                self.on_bad_input(ev.key, ev.code, ev.detail, now)
+                continue
+            received = now - max(0.0, mono - ev.received_mono)
+            stamp = received if self.cfg.time_base == "receive" else ev.stamp
+            if ev.key in self.buffer.camera_keys:
+                self.buffer.put_frame(ev.key, ev.seq, stamp, received)
 
     def on_joint_state(self, q: np.ndarray, stamp: float, now: float) -> None:
         try:
@@ -148,6 +164,7 @@ class Controller:
             self._time_jump(jumped_from, now)
         self.scheduler.tick(now)
         self._take(self.worker.poll(), now)
+        self.on_frames(self.worker.take_camera_events(), now)
         self.book.follow_worker(self.worker.fault, self.worker.detail)
         if self.requests.in_flight is None:
             self.scheduler.unfreeze()  # the clock waits only for a request in flight

@@ -10,7 +10,8 @@
 | stale  | stale:<input> (ObservationBuffer)                | yes   | fresh data returning            |
 | estop  | estop (the controller's latch)                   | yes   | the release only                |
 | event  | bad_image:<key>, bad_joint_state, bad_chunk,     | no    | shown EVENT_SHOW_S, then gone   |
-|        | instruction codes, time_jump, ...                |       |                                 |
+|        | instruction codes, time_jump, frame_lost, ...    |       | (frame_lost: the request is     |
+|        |                                                  |       | sent again with newer frames)   |
 
 Stale inputs and the e-stop live with their owners (the buffer, the controller); the book keeps
 the latched model and worker faults and the events, with a detail string for each.

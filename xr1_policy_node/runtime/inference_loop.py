@@ -70,7 +70,7 @@ class InferenceLoop:
             prefix, prefix_ref, _, freeze = scheduler.committed(snap.stamp, steps)
         req = InferRequest(self.requests.new_id(), episode_id, snap.stamp, snap.q, snap.images,
                            instruction, warm_q, prefix, prefix_ref, solve_ik=self.solve_ik,
-                           plan_first=self._plan_first())
+                           plan_first=self._plan_first(), frames=snap.frames)
         oldest = min(snap.image_stamps, key=snap.image_stamps.get)
         if not self.requests.submit(req, episode_id, snap.image_stamps[oldest], now,
                                     image_received=snap.image_received[oldest]):

@@ -9,9 +9,14 @@ t + latency, however long the computation took in wall time. It also serves Batc
 
 from __future__ import annotations
 
+import dataclasses
+import time
 from collections.abc import Callable
 
-from xr1_policy_node.runtime.jobs import JobResult, JobRunner, PolicySpec
+import numpy as np
+
+from xr1_policy_node.runtime.camera_feed import FrameInfo, FrameStore
+from xr1_policy_node.runtime.jobs import InferRequest, JobResult, JobRunner, PolicySpec
 from xr1_policy_node.runtime.worker import READY, run_job
 
 
@@ -54,5 +59,42 @@ class InlineWorker:
         self._job = None if getattr(res, "complete", True) else (None, started)
         return res
 
+    def take_camera_events(self) -> list:
+        return []  # images come with the requests
+
     def close(self, timeout: float = 0.0) -> None:
         self._job = None
+
+
+class InlineFeedWorker(InlineWorker):
+    """An InlineWorker that keeps the camera frames itself, as a process worker with
+    cameras_in_worker does: `hear()` stands for its camera subscription; requests name frames
+    by seq, and one naming a frame no longer kept is answered frame_lost."""
+
+    def __init__(self, spec: PolicySpec, clock: Callable[[], float], latency: float,
+                 keys: tuple[str, ...], shape: tuple[int, int]) -> None:
+        super().__init__(spec, clock, latency)
+        self.store = FrameStore(keys, (*shape, 3))
+        self._events: list = []
+
+    def hear(self, key: str, image: np.ndarray, stamp: float) -> int:
+        seq = self.store.put(key, image)
+        self._events.append(FrameInfo(key, seq, stamp, time.monotonic()))
+        return seq
+
+    def take_camera_events(self) -> list:
+        out, self._events = self._events, []
+        return out
+
+    def poll(self) -> JobResult | None:
+        if self._job is None or self.busy_for() < self._latency - 1e-9:
+            return None
+        req = self._job[0]
+        if isinstance(req, InferRequest) and req.frames:
+            views = self.store.images(req.frames)
+            if views is None:
+                self._job = None
+                return JobResult(req.request_id, req.episode_id, req.stamp, error="frame_lost",
+                                 detail=f"frames {req.frames} are no longer kept")
+            self._job = (dataclasses.replace(req, images=views), self._job[1])
+        return super().poll()

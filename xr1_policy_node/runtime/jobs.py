@@ -54,6 +54,8 @@ class InferRequest:
     # Solve the first plan_first steps, answer, then solve the rest (0: all before answering):
     # the steps due first leave without waiting for IK of the whole chunk.
     plan_first: int = 0
+    # camera key -> frame seq, when the worker keeps the images itself (images is {} then)
+    frames: dict[str, int] | None = None
 
 
 @dataclass(frozen=True)

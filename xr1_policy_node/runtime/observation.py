@@ -33,18 +33,20 @@ class FreshnessLimits:
 class Snapshot:
     """One synchronised observation: what the policy sees and the state chunks refer to."""
 
-    images: dict[str, np.ndarray]  # key -> uint8 (H, W, 3)
+    images: dict[str, np.ndarray]  # key -> uint8 (H, W, 3); {} when the worker keeps them
     q: np.ndarray  # joint positions in robot joint order (n,)
     stamp: float  # joint state stamp [s]: the observation's time
     image_stamps: dict[str, float]
     image_received: dict[str, float]  # when each image reached the node [s, node clock]
+    frames: dict[str, int] | None = None  # key -> seq of the worker-kept frame (put_frame)
 
 
 @dataclass
 class _Latest:
-    value: np.ndarray
+    value: np.ndarray | None  # None: a frame the worker keeps (seq names it)
     stamp: float
     received: float
+    seq: int = 0
 
 
 class ObservationBuffer:
@@ -77,6 +79,14 @@ class ObservationBuffer:
             raise ValueError(f"camera {key}: expected uint8 {self._shape}, got "
                              f"{image.dtype} {image.shape}")
         self._images[key] = _Latest(image, float(stamp), float(received))
+        self._rejected.pop(key, None)
+
+    def put_frame(self, key: str, seq: int, stamp: float, received: float) -> None:
+        """A frame the inference worker received and keeps (its camera feed): stamp and
+        receive time only, for freshness and sync; the request names it by `seq`."""
+        if key not in self._keys:
+            raise ValueError(f"unknown camera {key!r}; expected one of {self._keys}")
+        self._images[key] = _Latest(None, float(stamp), float(received), int(seq))
         self._rejected.pop(key, None)
 
     def put_joint_state(self, q: np.ndarray, stamp: float, received: float) -> None:
@@ -149,10 +159,13 @@ class ObservationBuffer:
         state = self._matching_state()
         if state is None:
             return None
-        return Snapshot(images={k: self._images[k].value for k in self._keys},
+        latest = {k: self._images[k] for k in self._keys}
+        kept = any(v.value is None for v in latest.values())
+        return Snapshot(images={} if kept else {k: v.value for k, v in latest.items()},
                         q=state.value.copy(), stamp=state.stamp,
-                        image_stamps={k: self._images[k].stamp for k in self._keys},
-                        image_received={k: self._images[k].received for k in self._keys})
+                        image_stamps={k: v.stamp for k, v in latest.items()},
+                        image_received={k: v.received for k, v in latest.items()},
+                        frames={k: v.seq for k, v in latest.items()} if kept else None)
 
     def clear(self) -> None:
         """Forget everything (e.g. after the clock jumped back: a restarted simulator)."""

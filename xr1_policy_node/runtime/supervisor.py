@@ -77,6 +77,10 @@ class WorkerSupervisor:
             self.fault, self.detail = "", ""
         return res
 
+    def take_camera_events(self) -> list:
+        """Frames and bad camera messages the worker heard (a worker with its own cameras)."""
+        return self.worker.take_camera_events() if self.worker is not None else []
+
     def _discard(self) -> None:
         try:
             self.worker.close(timeout=1.0)

@@ -7,6 +7,10 @@ and results are JSON headers + raw arrays over a pipe (ipc.py), no pickle of dat
 ``ThreadWorker`` runs the same JobRunner in a thread; it exists to measure the difference.
 Both also take a ``BatchRequest`` (the fleet role: one request per robot, answered by one
 ``BatchResult``); a process worker for batches has one image block per robot (``slots``).
+
+With ``camera_topics`` the process worker subscribes to the cameras itself (camera_feed.py):
+images never enter the control process, which hears of each frame (sequence number, stamp,
+receive time) through the pipe and names the frames a request wants; no shared memory then.
 """
 
 from __future__ import annotations
@@ -53,24 +57,40 @@ class _Base:
     def can_submit(self) -> bool:
         return self.state == READY and not self.busy
 
+    def take_camera_events(self) -> list:
+        return []  # only a process worker with camera_topics hears the cameras itself
+
 
 # ---------------------------------------------------------------- process worker (child side)
 
 def _worker_main(conn, spec_json: str, shm_name: str, keys: list[str], shape: list[int],
-                 slots: int = 1) -> None:
+                 slots: int = 1, camera_topics: dict[str, str] | None = None,
+                 camera_node: tuple[str, str] = ("xr1_camera_feed", "/")) -> None:
     """Entry point of the spawned worker process."""
     spec = PolicySpec(**json.loads(spec_json))
     if spec.nice > 0:
         os.nice(spec.nice)  # before loading: the load is CPU-heavy too
     shm = shared_memory.SharedMemory(name=shm_name)
-    images = np.ndarray((slots, len(keys), *shape), dtype=np.uint8, buffer=shm.buf)
+    views = 0 if camera_topics else len(keys)  # with its own cameras the block is unused
+    images = np.ndarray((slots, views, *shape), dtype=np.uint8, buffer=shm.buf)
+    pipe = _LockedPipe(conn)  # the camera thread sends too
+    feed = None
     try:
         try:
             runner = JobRunner(spec)
         except Exception as e:
-            send_message(conn, {"kind": "load_error", "detail": f"{type(e).__name__}: {e}"})
+            pipe.send({"kind": "load_error", "detail": f"{type(e).__name__}: {e}"})
             return
-        send_message(conn, {"kind": "ready", "source": runner.source, "info": runner.info})
+        store = None
+        if camera_topics:
+            from xr1_policy_node.runtime.camera_feed import CameraFeed, FrameStore
+
+            store = FrameStore(tuple(keys), tuple(shape))
+            feed = CameraFeed(camera_topics, store,
+                              lambda f: pipe.send({"kind": "frame", **dataclasses.asdict(f)}),
+                              lambda e: pipe.send({"kind": "frame_error", **dataclasses.asdict(e)}),
+                              *camera_node)
+        pipe.send({"kind": "ready", "source": runner.source, "info": runner.info})
         while True:
             try:
                 header, arrays = recv_message(conn)
@@ -79,30 +99,65 @@ def _worker_main(conn, spec_json: str, shm_name: str, keys: list[str], shape: li
             if header["kind"] == "stop":
                 return
             if header["kind"] == "infer":
-                _send_result(conn, runner.infer(_infer_request(header, arrays, images[0], keys)))
+                frames = header.get("frames")
+                views = store.images(frames) if frames and store is not None else None
+                if frames and views is None:
+                    pipe.result(JobResult(header["request_id"], header["episode_id"],
+                                          header["stamp"], error="frame_lost",
+                                          detail=f"frames {frames} are no longer kept"))
+                    continue
+                req = _infer_request(header, arrays, images[0], keys, views=views)
+                pipe.result(runner.infer(req))
                 if (rest := runner.finish()) is not None:  # the plan's remaining steps
-                    _send_result(conn, rest)
+                    pipe.result(rest)
             elif header["kind"] == "infer_batch":
                 reqs = [_infer_request(item, arrays, images[i], keys, f".{i}")
                         for i, item in enumerate(header["items"])]
-                _send_batch_result(conn, runner.infer_batch(reqs))
+                pipe.batch_result(runner.infer_batch(reqs))
             else:
-                _send_result(conn, runner.solve(SolveRequest(
+                pipe.result(runner.solve(SolveRequest(
                     request_id=header["request_id"], episode_id=header["episode_id"],
                     stamp=header["stamp"], actions=arrays["actions"],
                     reference_q=arrays["reference_q"], warm_q=arrays["warm_q"])))
     finally:
+        if feed is not None:
+            feed.close()
         del images
         shm.close()
 
 
+class _LockedPipe:
+    """The child's end of the pipe, shared by the main loop and the camera thread: a message
+    (header and arrays) leaves whole."""
+
+    def __init__(self, conn) -> None:
+        self._conn, self._lock = conn, threading.Lock()
+
+    def send(self, header: dict, arrays: dict | None = None) -> None:
+        with self._lock:
+            send_message(self._conn, header, arrays)
+
+    def result(self, res: JobResult) -> None:
+        header, arrays = _result_payload(res)
+        self.send({**header, "kind": "result"}, arrays)
+
+    def batch_result(self, results: list[JobResult]) -> None:
+        headers, arrays = [], {}
+        for i, res in enumerate(results):
+            header, more = _result_payload(res, f".{i}")
+            headers.append(header)
+            arrays.update(more)
+        self.send({"kind": "batch_result", "results": headers}, arrays)
+
+
 def _infer_request(header: dict, arrays: dict, images: np.ndarray, keys: list[str],
-                   suffix: str = "") -> InferRequest:
-    """The InferRequest of a header (and its arrays named NAME + suffix, images of one slot)."""
+                   suffix: str = "", views: dict[str, np.ndarray] | None = None) -> InferRequest:
+    """The InferRequest of a header (and its arrays named NAME + suffix, images of one slot,
+    or `views`: the frames the worker's own camera feed kept)."""
     return InferRequest(
         request_id=header["request_id"], episode_id=header["episode_id"],
         stamp=header["stamp"], q=arrays["q" + suffix],
-        images={k: images[i].copy() for i, k in enumerate(keys)},
+        images=views if views is not None else {k: images[i].copy() for i, k in enumerate(keys)},
         instruction=header["instruction"], warm_q=arrays["warm_q" + suffix],
         prefix_actions=arrays.get("prefix_actions" + suffix),
         prefix_reference_q=arrays.get("prefix_reference_q" + suffix),
@@ -114,6 +169,8 @@ def _infer_payload(req: InferRequest, suffix: str = "") -> tuple[dict, dict]:
     header = {"request_id": req.request_id, "episode_id": req.episode_id, "stamp": req.stamp,
               "instruction": req.instruction, "solve_ik": req.solve_ik,
               "plan_first": req.plan_first}
+    if req.frames:
+        header["frames"] = dict(req.frames)
     arrays = {"q" + suffix: req.q, "warm_q" + suffix: req.warm_q}
     if req.prefix_actions is not None and len(req.prefix_actions):
         arrays["prefix_actions" + suffix] = np.asarray(req.prefix_actions, dtype=np.float32)
@@ -131,20 +188,6 @@ def _result_payload(res: JobResult, suffix: str = "") -> tuple[dict, dict]:
     return header, arrays
 
 
-def _send_result(conn, res: JobResult) -> None:
-    header, arrays = _result_payload(res)
-    send_message(conn, {**header, "kind": "result"}, arrays)
-
-
-def _send_batch_result(conn, results: list[JobResult]) -> None:
-    headers, arrays = [], {}
-    for i, res in enumerate(results):
-        header, more = _result_payload(res, f".{i}")
-        headers.append(header)
-        arrays.update(more)
-    send_message(conn, {"kind": "batch_result", "results": headers}, arrays)
-
-
 def _result_from(header: dict, arrays: dict[str, np.ndarray], suffix: str = "") -> JobResult:
     names = {f.name for f in dataclasses.fields(JobResult)}
     return JobResult(**{k: v for k, v in header.items() if k in names},
@@ -158,21 +201,29 @@ class ProcessWorker(_Base):
     """A spawned worker process; poll() from the control loop never blocks."""
 
     def __init__(self, spec: PolicySpec, camera_keys: tuple[str, ...],
-                 image_shape: tuple[int, int], slots: int = 1) -> None:
-        """`slots`: the most requests of one BatchRequest (one image block each)."""
+                 image_shape: tuple[int, int], slots: int = 1,
+                 camera_topics: dict[str, str] | None = None,
+                 camera_node: tuple[str, str] = ("xr1_camera_feed", "/")) -> None:
+        """`slots`: the most requests of one BatchRequest (one image block each).
+        `camera_topics`: key -> resolved topic name, for the worker to subscribe to itself
+        with a node named `camera_node` (name, namespace)."""
         self._keys = tuple(camera_keys)
         self._shape = (image_shape[0], image_shape[1], 3)
         self._slots = max(1, slots)
-        size = max(1, int(np.prod(self._shape)) * len(self._keys) * self._slots)  # executor: 0
+        self._camera_events: list = []  # FrameInfo / FrameError, until take_camera_events()
+        own = bool(camera_topics)
+        views = 0 if own else len(self._keys)  # with its own cameras no image is handed over
+        size = max(1, int(np.prod(self._shape)) * views * self._slots)  # executor: 0
         self._shm = shared_memory.SharedMemory(create=True, size=size)
-        self._images = np.ndarray((self._slots, len(self._keys), *self._shape), dtype=np.uint8,
+        self._images = np.ndarray((self._slots, views, *self._shape), dtype=np.uint8,
                                   buffer=self._shm.buf)
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe(duplex=True)
         self._proc = ctx.Process(
             target=_worker_main, name="xr1-inference-worker", daemon=True,
             args=(child, json.dumps(dataclasses.asdict(spec)), self._shm.name,
-                  list(self._keys), list(self._shape), self._slots))
+                  list(self._keys), list(self._shape), self._slots,
+                  dict(camera_topics) if own else None, tuple(camera_node)))
         self._proc.start()
         child.close()
         self.state = STARTING
@@ -195,7 +246,8 @@ class ProcessWorker(_Base):
                 header["items"].append(item_header)
                 arrays.update(item_arrays)
         elif isinstance(req, InferRequest):
-            self._put_images(0, req)
+            if not req.frames:  # else the worker has the frames the request names
+                self._put_images(0, req)
             header, arrays = _infer_payload(req)
             header["kind"] = "infer"
         else:
@@ -221,7 +273,9 @@ class ProcessWorker(_Base):
             while self._conn.poll(0):
                 header, arrays = recv_message(self._conn)
                 kind = header["kind"]
-                if kind == "ready":
+                if kind in ("frame", "frame_error"):
+                    self._camera_events.append(_camera_event(header))
+                elif kind == "ready":
                     self.state, self.source = READY, header["source"]
                     self.info = header["info"]
                 elif kind == "load_error":
@@ -241,6 +295,12 @@ class ProcessWorker(_Base):
         if self.state in (STARTING, READY) and not self._proc.is_alive():
             self._die(f"worker process exited with code {self._proc.exitcode}")
         return None
+
+    def take_camera_events(self) -> list:
+        """The frames (FrameInfo) and bad camera messages (FrameError) heard since the last
+        call, oldest first; read by poll(), so call it after poll()."""
+        out, self._camera_events = self._camera_events, []
+        return out
 
     def _die(self, why: str) -> None:
         if self.state != FAILED:
@@ -262,6 +322,14 @@ class ProcessWorker(_Base):
         self._shm.close()
         self._shm.unlink()
         self.state = DEAD
+
+
+def _camera_event(header: dict):
+    from xr1_policy_node.runtime.camera_feed import FrameError, FrameInfo
+
+    if header["kind"] == "frame":
+        return FrameInfo(header["key"], header["seq"], header["stamp"], header["received_mono"])
+    return FrameError(header["key"], header["code"], header["detail"])
 
 
 # ---------------------------------------------------------------- thread worker
