@@ -1,8 +1,10 @@
 """Policy node benchmark: end-to-end latency, control-period jitter, commands lost.
 
-Runs the sim bridge and the policy node (tiny random checkpoint) as real processes, five
+Runs the sim bridge and the policy node (tiny random checkpoint) as real processes, several
 ways, side by side: the node idle (no inference); running with the inference worker in its
-own process (the default: control thread SCHED_FIFO); the same with the whole joint plan
+own process (the default: control thread SCHED_FIFO, the worker subscribing to the cameras
+itself); the same with the images received by the node and handed over (cameras_in_worker
+false, as before); the same with the whole joint plan
 solved before the worker answers (plan_ahead_steps 0: IK on the latency path); the same at
 normal priority
 (control_priority 0); at normal priority with the worker niced instead (worker_nice 10); and
@@ -95,7 +97,9 @@ def _wait(pred, timeout: float) -> bool:
 
 CASES = (  # name, instruction sent, node params
     ("idle", False, ()),
-    ("process_worker", True, ()),
+    ("process_worker", True, ()),  # the worker subscribes to the cameras itself (default)
+    # Before cameras_in_worker: the node receives every image and copies it to the worker.
+    ("cameras_via_node", True, ("cameras_in_worker=false",)),
     ("process_whole_plan", True, ("plan_ahead_steps=0",)),  # IK of the whole chunk first
     ("process_normal_prio", True, ("control_priority=0",)),
     ("process_niced_worker", True, ("control_priority=0", "worker_nice=10")),
@@ -161,6 +165,8 @@ def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work:
         f"{name}.control_period_p50_ms": 1e3 * f("control_period_p50"),
         f"{name}.control_period_p99_ms": 1e3 * f("control_period_p99"),
         f"{name}.control_period_max_ms": 1e3 * f("control_period_max"),
+        **{f"{name}.control_{w}_{q}_ms": 1e3 * f(f"control_{w}_{q}")
+           for w in ("wake_late", "tick_time") for q in ("p50", "p99", "max")},
         f"{name}.received_period_p99_ms": float(1e3 * np.percentile(period, 99)),
         f"{name}.commands_published": int(published),
         f"{name}.commands_received": int(received),
@@ -199,6 +205,8 @@ def run() -> dict:
         out[f"{case}.p99_vs_nominal"] = p99 / 10.0
     print("node bench (nominal control period 10 ms):")
     for k in ("control_period_p50_ms", "control_period_p99_ms", "control_period_max_ms",
+              "control_wake_late_p50_ms", "control_wake_late_p99_ms", "control_wake_late_max_ms",
+              "control_tick_time_p50_ms", "control_tick_time_p99_ms", "control_tick_time_max_ms",
               "received_period_p99_ms", "commands_lost", "end_to_end_p50_ms",
               "end_to_end_p99_ms", "inference_p50_ms", "chunks_received"):
         row = "  ".join(f"{c}={out.get(f'{c}.{k}', float('nan'))!s:>8.8}" for c in names)

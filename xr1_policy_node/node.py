@@ -175,7 +175,8 @@ class PolicyNode(LifecycleNode):
                                                     callback_group=self._control_group)
         else:  # wall clock: a thread of its own, so executor load does not delay the tick
             self._control_thread = ControlThread(cfg.control_dt, self._on_control,
-                                                 self._on_control_error, cfg.control_priority)
+                                                 self._on_control_error, cfg.control_priority,
+                                                 window=cfg.latency_window)
             self._start_control_thread()
         self._active = True
         return super().on_activate(state)
@@ -409,7 +410,8 @@ class PolicyNode(LifecycleNode):
             {"control_thread": "timer (sim time)" if ct is None else
              f"SCHED_FIFO {ct.priority}" if ct.realtime else "normal priority",
              # deadlines the wall-clock control thread missed (overruns; not made up later)
-             "control_deadline_misses": 0 if ct is None else ct.skipped}))
+             "control_deadline_misses": 0 if ct is None else ct.skipped,
+             **control_thread_timing(ct)}))
         self._last_mode, self._last_faults = log_status_change(
             self.get_logger(), "", snap, (self._last_mode, self._last_faults))
 
@@ -423,6 +425,15 @@ class PolicyNode(LifecycleNode):
             self._goals.destroy()
             self._goals = None
         self._close_worker()
+
+
+def control_thread_timing(ct: ControlThread | None) -> dict:
+    """Where a long control period comes from: wake-up lateness and tick time [s]."""
+    if ct is None:
+        return {}
+    return {f"control_{name}_{label}": w.percentile(q)
+            for name, w in (("wake_late", ct.wake_late), ("tick_time", ct.tick_time))
+            for label, q in (("p50", 50), ("p99", 99), ("max", 100))}
 
 
 def goal_payload(text: str, max_bytes: int) -> tuple[bytes, str, str]:

@@ -103,3 +103,20 @@ def test_normal_priority_asks_for_nothing():
 def test_rejects_a_priority_outside_the_fifo_range():
     with pytest.raises(ValueError, match="0..99"):
         ControlThread(0.01, lambda: None, lambda e: None, priority=100)
+
+
+def test_wake_lateness_and_tick_time_are_measured_apart():
+    def slow_every_tick(_k: int) -> None:
+        time.sleep(0.003)  # the tick's own work
+
+    loop, times, _ = _collect(0.01, slow_every_tick)
+    loop.start()
+    time.sleep(0.3)
+    loop.stop()
+    n = len(times)
+    assert loop.tick_time.count == n and loop.wake_late.count == n
+    # every tick took its 3 ms; a wake-up is not before its deadline (1 ms for rounding)
+    assert loop.tick_time.percentile(0) >= 0.003
+    assert loop.wake_late.percentile(0) >= -0.001
+    # the wake-up is measured from the deadline, not from the end of the last tick
+    assert loop.wake_late.percentile(50) < loop.tick_time.percentile(50) + 0.005

@@ -23,6 +23,8 @@ import threading
 import time
 from collections.abc import Callable
 
+from xr1_policy_node.runtime.stats import LatencyWindow
+
 # A thread that wakes for its deadline waits for the GIL until the running thread yields it:
 # at most the switch interval, 5 ms by default. 1 ms bounds that wait to a tenth of a period.
 GIL_SWITCH_INTERVAL_S = 0.001
@@ -30,7 +32,8 @@ GIL_SWITCH_INTERVAL_S = 0.001
 
 class ControlThread:
     def __init__(self, period_s: float, tick: Callable[[], None],
-                 on_error: Callable[[BaseException], None], priority: int = 0) -> None:
+                 on_error: Callable[[BaseException], None], priority: int = 0,
+                 window: int = 1000) -> None:
         if not period_s > 0:
             raise ValueError(f"control period must be > 0, got {period_s}")
         if not 0 <= priority <= 99:
@@ -45,6 +48,10 @@ class ControlThread:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="xr1_control", daemon=True)
         self.skipped = 0  # deadlines missed by an overrun (not made up later)
+        # What a long control period is made of: the wake-up after the deadline (the OS, the
+        # machine, the GIL) and the tick itself (our code, the controller lock).
+        self.wake_late = LatencyWindow(window)
+        self.tick_time = LatencyWindow(window)
 
     def start(self) -> None:
         """Start ticking; returns once the thread runs and its priority is settled."""
@@ -73,10 +80,13 @@ class ControlThread:
         t0 = time.monotonic()
         k = 1
         while not self._stop.wait(max(0.0, t0 + k * self.period - time.monotonic())):
+            woke = time.monotonic()
+            self.wake_late.add(woke - (t0 + k * self.period))
             try:
                 self._tick()
             except Exception as e:  # noqa: BLE001 - the loop must outlive one bad tick
                 self._on_error(e)
+            self.tick_time.add(time.monotonic() - woke)
             k += 1
             behind = time.monotonic() - (t0 + k * self.period)
             if behind >= self.period:  # overran whole periods: run once now, skip the rest
