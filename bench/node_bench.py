@@ -33,6 +33,8 @@ from xr1_policy_node.harness import Child
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
 WINDOW_S = float(os.environ.get("XR1_NODE_BENCH_WINDOW_S", "20"))
+# A comma-separated subset of CASES' names (idle is always run first: the ratios need it).
+ONLY = os.environ.get("XR1_NODE_BENCH_CASES", "")
 
 
 class _Probe:
@@ -97,12 +99,19 @@ def _wait(pred, timeout: float) -> bool:
 
 CASES = (  # name, instruction sent, node params
     ("idle", False, ()),
-    ("process_worker", True, ()),  # the worker subscribes to the cameras itself (default)
-    # Before cameras_in_worker: the node receives every image and copies it to the worker.
+    # The default: the worker subscribes to the cameras itself, the executor thread (every
+    # callback) SCHED_FIFO below the control thread.
+    ("process_worker", True, ()),
+    # The node receives every image and copies it to the worker (as before cameras_in_worker).
     ("cameras_via_node", True, ("cameras_in_worker=false",)),
+    # The executor thread at normal priority (as before executor_priority): the OS preempts
+    # it while it holds the GIL, and the tick waits for it.
+    ("executor_normal_prio", True, ("executor_priority=0",)),
+    ("both_as_before", True, ("cameras_in_worker=false", "executor_priority=0")),
     ("process_whole_plan", True, ("plan_ahead_steps=0",)),  # IK of the whole chunk first
-    ("process_normal_prio", True, ("control_priority=0",)),
-    ("process_niced_worker", True, ("control_priority=0", "worker_nice=10")),
+    ("process_normal_prio", True, ("control_priority=0", "executor_priority=0")),
+    ("process_niced_worker", True, ("control_priority=0", "executor_priority=0",
+                                    "worker_nice=10")),
     ("thread_worker", True, ("worker=thread",)),
     # A split pair on this machine: an inference node publishing /xr1/action_chunk and the
     # executor (measured) solving IK and commanding; its "transport" stage is the DDS hop.
@@ -110,6 +119,16 @@ CASES = (  # name, instruction sent, node params
 )
 INFERENCE_NODE = ("--role", "inference", "--ros-args", "-r", "/xr1/status:=/xr1/inference/status",
                   "-r", "/diagnostics:=/inference/diagnostics", "-r", "__node:=xr1_inference")
+
+
+def _cases() -> tuple:
+    if not ONLY:
+        return CASES
+    wanted = {"idle", *ONLY.split(",")}
+    unknown = wanted - {c[0] for c in CASES}
+    if unknown:
+        raise SystemExit(f"XR1_NODE_BENCH_CASES: unknown {sorted(unknown)}")
+    return tuple(c for c in CASES if c[0] in wanted)
 
 
 def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work: Path,
@@ -192,13 +211,13 @@ def run() -> dict:
                               "--ros-args", "-p", "publish_instruction:=false"], work)
     out: dict = {"window_s": WINDOW_S}
     try:
-        for name, instruct, sets in CASES:
+        for name, instruct, sets in _cases():
             out.update(_run_case(name, ckpt, sets, instruct, work, probe))
     finally:
         bridge.stop()
         probe.close()
     base = out.get("idle.control_period_p99_ms", float("nan"))
-    names = [c[0] for c in CASES]
+    names = [c[0] for c in _cases()]
     for case in names[1:]:
         p99 = out.get(f"{case}.control_period_p99_ms", np.nan)
         out[f"{case}.p99_vs_idle"] = p99 / base

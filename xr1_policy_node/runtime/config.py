@@ -106,6 +106,13 @@ class NodeConfig:
     # ros2_control's update loop asks for. Needs CAP_SYS_NICE or an rtprio limit
     # (/etc/security/limits.conf); if refused the node warns and runs at normal priority.
     control_priority: int = 50
+    # SCHED_FIFO priority of the executor thread, the one that runs every callback (0: normal),
+    # below control_priority. The tick needs the GIL, and that thread holds it in each callback:
+    # at normal priority the OS preempted it mid-callback for the sim and the worker, and the
+    # tick waited (a priority inversion). Node bench, this 2-core machine: p99 control period
+    # 13.1-17.4 ms at 0, 10.7-11.1 ms at 10. Its callbacks are short; a busy one still cannot
+    # hold a core from the tick. Applied only with control_priority > 0.
+    executor_priority: int = 10
     # Niceness added to the inference worker process (0..19). 0 by default: SCHED_FIFO already
     # lets the control thread preempt the worker, and a niced worker starves behind any other
     # busy process, so inference goes over budget and the node degrades (measured in the
@@ -168,6 +175,10 @@ class NodeConfig:
             raise bad("inference_extra_delay_s", "must be >= 0")
         if not 0 <= self.control_priority <= 99:
             raise bad("control_priority", "must be in 0..99 (0: normal scheduling)")
+        if not 0 <= self.executor_priority <= 99:
+            raise bad("executor_priority", "must be in 0..99 (0: normal scheduling)")
+        if self.control_priority and self.executor_priority >= self.control_priority:
+            raise bad("executor_priority", "must be below control_priority: the tick comes first")
         if not 0 <= self.worker_nice <= 19:
             raise bad("worker_nice", "must be in 0..19")
         if not re.fullmatch(r"auto|cpu|cuda(:\d+)?", self.device):

@@ -17,12 +17,12 @@ limit), it runs at normal priority and says why in ``priority_error``.
 from __future__ import annotations
 
 import math
-import os
 import sys
 import threading
 import time
 from collections.abc import Callable
 
+from xr1_policy_node.runtime.sched import request_fifo
 from xr1_policy_node.runtime.stats import LatencyWindow
 
 # A thread that wakes for its deadline waits for the GIL until the running thread yields it:
@@ -68,11 +68,8 @@ class ControlThread:
     def _set_priority(self) -> None:
         if self.priority == 0:
             return
-        try:  # pid 0: the calling thread (Linux schedules threads, not processes)
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
-            self.realtime = True
-        except (OSError, AttributeError) as e:  # EPERM without the capability; not Linux
-            self.priority_error = f"SCHED_FIFO {self.priority} refused: {e}"
+        self.priority_error = request_fifo(self.priority)
+        self.realtime = not self.priority_error
 
     def _run(self) -> None:
         self._set_priority()
