@@ -17,7 +17,7 @@ demo: setup       ## sim bridge + policy node, end to end, on the embedded defau
 	$(PY) -m xr1_policy_node.demo
 
 test: setup       ## the whole test suite (what CI runs)
-	$(PY) -m pytest tests -q --durations=30  # the slowest 30: where make test's time goes
+	$(PY) -m pytest tests -q --durations=30 --junitxml=build/test-results.xml  # per-test times (slowest 30 printed)
 
 bench: setup      ## benchmark figures and ratios; also writes bench/results.json
 	$(PY) -m bench
