@@ -114,3 +114,37 @@ def test_release_loss_recipe(small_cfg, tokenizer):
     assert losses["fft"].item() > 0 and losses["mse"].item() > 0
     out = trainer.train_step(batch)
     assert math.isfinite(out["total"])
+
+
+@pytest.mark.parametrize("std", [0.0, 0.5])
+def test_prefix_noise_offsets_the_clean_prefix_the_dit_sees_by_one_offset_per_sample(
+        small_cfg, tokenizer, std):
+    cfg = small_cfg.replace(prefix_prob=1.0, prefix_hide_prob=0.0, prefix_noise_std=std)
+    model = make_model(cfg, seed=0)
+    norm = NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
+    trainer = Trainer(model, Preprocessor(cfg, tokenizer), norm, seed=0)
+    seen = []
+    velocity = model.velocity
+
+    def spy(prefix, state, x, tau, plen, **kw):
+        seen.append((x.detach().clone(), plen.clone()))
+        return velocity(prefix, state, x, tau, plen, **kw)
+
+    model.velocity = spy
+    targets = _targets(cfg)
+    batch = _batch(cfg, np.random.default_rng(1), targets, b=3)
+    with torch.no_grad():
+        trainer.losses(batch)
+    x, plen = seen[0]
+    a = torch.from_numpy(np.asarray(batch.actions)).repeat_interleave(cfg.flow_samples_per_vlm_pass, 0)
+    for i in range(x.shape[0]):
+        p = int(plen[i])
+        assert p >= 1
+        diff = (x[i, :p] - a[i, :p]).numpy()
+        if std == 0:
+            assert np.array_equal(diff, np.zeros_like(diff))  # the expert's actions exactly
+        else:
+            assert np.allclose(diff, diff[:1], atol=1e-6)  # one offset over the whole prefix
+            assert 0.05 < np.abs(diff[0]).mean() < 3 * std
+    with pytest.raises(Exception, match="prefix_noise_std"):
+        small_cfg.replace(prefix_noise_std=-0.1)

@@ -128,6 +128,10 @@ class XR1Config:
     prefix_hide_prob: float = 0.5  # training: each prefix action but the last 2 is hidden
     # from the later tokens with this probability (the release's prefix dropout)
     prefix_prob: float = 0.5  # probability a training sample gets a clean prefix
+    # training: std (normalised units) of a random offset added to a clean prefix, the same at
+    # each of its steps: served, the prefix is the model's own earlier output, not the
+    # expert's, and the model should go back to the plan from one that strays (0: off)
+    prefix_noise_std: float = 0.0
     flow_samples_per_vlm_pass: int = 4  # timesteps per sample sharing one VLM pass
     tau_beta_alpha: float = 1.5  # u ~ Beta(alpha, 1), tau = (1 - u) * tau_scale
     tau_scale: float = 0.999
@@ -173,6 +177,8 @@ class XR1Config:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if self.position_gap < 0:
             raise ConfigError(f"position_gap must be >= 0, got {self.position_gap}")
+        if not (math.isfinite(self.prefix_noise_std) and self.prefix_noise_std >= 0):
+            raise ConfigError(f"prefix_noise_std must be finite and >= 0, got {self.prefix_noise_std}")
         if self.inference_head == "choice" and self.choice.num_candidates == 0:
             raise ConfigError("inference_head 'choice' needs choice.num_candidates >= 1")
         if not (0.0 < self.tau_scale <= 1.0) or self.tau_beta_alpha <= 0:

@@ -96,6 +96,15 @@ class Trainer:
         length = torch.randint(1, cfg.max_prefix + 1, (n,), generator=self.gen, device=dev)
         return torch.where(use, length, torch.zeros_like(length))
 
+    def _served_prefix(self, a: torch.Tensor) -> torch.Tensor:
+        """What the clean prefix positions show the model: the expert's actions, or those plus
+        a per-sample offset (prefix_noise_std) that stands for the model's own earlier error."""
+        std = self.cfg.prefix_noise_std
+        if std == 0:
+            return a
+        off = torch.randn((a.shape[0], 1, a.shape[2]), generator=self.gen, device=a.device)
+        return a + std * off
+
     def _hidden_prefix(self, plen: torch.Tensor, h: int) -> torch.Tensor | None:
         """(N, H) bool: prefix actions hidden from the later tokens (never the last two)."""
         p = self.cfg.prefix_hide_prob
@@ -119,7 +128,7 @@ class Trainer:
         tau = sample_tau(b * n, self.gen, cfg.tau_beta_alpha, cfg.tau_scale, a.device)
         plen = self._prefix_lengths(b * n)
         clean = torch.arange(h, device=a.device)[None] < plen[:, None]
-        x_t = torch.where(clean[..., None], a, noisy_actions(a, eps, tau))
+        x_t = torch.where(clean[..., None], self._served_prefix(a), noisy_actions(a, eps, tau))
         mask_n = dim_mask.repeat_interleave(n, 0)
         v = model.velocity(prefix.repeat(n), state.repeat_interleave(n, 0), x_t, tau, plen,
                            action_mask=mask_n, hidden=self._hidden_prefix(plen, h))

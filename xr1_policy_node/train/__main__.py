@@ -121,6 +121,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="skip bags with fewer usable samples (1: first-frame bags)")
     p.add_argument("--no-prefix", action="store_true",
                    help="train without clean committed prefixes (default: on, p=0.5, 1..6)")
+    p.add_argument("--prefix-noise", type=float, default=None, metavar="STD",
+                   help="offset the clean prefixes by N(0, STD^2) in normalised units "
+                        "(XR1Config.prefix_noise_std; default: the init checkpoint's)")
     args = p.parse_args(argv)
 
     from xr1_policy_node.data.dataset import norm_stats
@@ -143,7 +146,9 @@ def main(argv: list[str] | None = None) -> int:
         norm = norm_stats(arrays.states[train_idx], arrays.actions[train_idx])
     init = out / "init" if (out / "init" / "config.json").is_file() else make_init(arrays.instructions)
     if args.no_prefix:
-        init = _without_prefix(init, out)
+        init = _with_config(init, out / "init_noprefix", prefix_prob=0.0)
+    if args.prefix_noise is not None:
+        init = _with_config(init, out / "init_prefix_noise", prefix_noise_std=args.prefix_noise)
     opt = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr, warmup=args.warmup,
                        seed=args.seed, ckpt_every=args.ckpt_every, val_every=args.val_every,
                        max_minutes=args.max_minutes, threads=args.threads,
@@ -166,15 +171,19 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _without_prefix(init: Path, out: Path) -> Path:
-    """A copy of the init checkpoint whose config has prefix training off."""
-    dst = out / "init_noprefix"
+def _with_config(init: Path, dst: Path, **fields) -> Path:
+    """A copy of the init checkpoint at `dst` whose config has `fields` changed (made once:
+    a resumed run finds it)."""
     if not dst.exists():
         shutil.copytree(init, dst)
-        doc = json.loads((dst / "config.json").read_text())
-        doc["config"]["prefix_prob"] = 0.0
-        (dst / "config.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+        _set_config(dst, **fields)
     return dst
+
+
+def _set_config(ckpt: Path, **fields) -> None:
+    doc = json.loads((ckpt / "config.json").read_text())
+    doc["config"].update(fields)
+    (ckpt / "config.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
 
 
 def export(last: Path, dst: Path, out: Path, noise_scale: float | None = None) -> None:
@@ -183,9 +192,7 @@ def export(last: Path, dst: Path, out: Path, noise_scale: float | None = None) -
         if (last / name).exists():
             shutil.copy2(last / name, dst / name)
     if noise_scale is not None:
-        doc = json.loads((dst / "config.json").read_text())
-        doc["config"]["noise_scale"] = float(noise_scale)
-        (dst / "config.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+        _set_config(dst, noise_scale=float(noise_scale))
     for name in ("loss.png",):
         if (out / name).exists():
             shutil.copy2(out / name, dst / name)
