@@ -2,9 +2,9 @@
 
 Runs the sim bridge and the policy node (tiny random checkpoint) as real processes, several
 ways, side by side: the node idle (no inference); running with the inference worker in its
-own process (the default: control thread SCHED_FIFO, the worker subscribing to the cameras
-itself); the same with the images received by the node and handed over (cameras_in_worker
-false, as before); the same with the whole joint plan
+own process (the default: control thread SCHED_FIFO); the same with the worker subscribing
+to the cameras itself (cameras_in_worker), with the executor thread SCHED_FIFO below the tick
+(executor_priority), and with both; the same with the whole joint plan
 solved before the worker answers (plan_ahead_steps 0: IK on the latency path); the same at
 normal priority
 (control_priority 0); at normal priority with the worker niced instead (worker_nice 10); and
@@ -99,19 +99,18 @@ def _wait(pred, timeout: float) -> bool:
 
 CASES = (  # name, instruction sent, node params
     ("idle", False, ()),
-    # The default: the worker subscribes to the cameras itself, the executor thread (every
-    # callback) SCHED_FIFO below the control thread.
+    # The default: the node receives the images and copies them to the worker; its executor
+    # thread (every callback) at normal priority.
     ("process_worker", True, ()),
-    # The node receives every image and copies it to the worker (as before cameras_in_worker).
-    ("cameras_via_node", True, ("cameras_in_worker=false",)),
-    # The executor thread at normal priority (as before executor_priority): the OS preempts
-    # it while it holds the GIL, and the tick waits for it.
-    ("executor_normal_prio", True, ("executor_priority=0",)),
-    ("both_as_before", True, ("cameras_in_worker=false", "executor_priority=0")),
+    # The worker subscribes to the cameras itself: no image enters the control process.
+    ("cameras_in_worker", True, ("cameras_in_worker=true",)),
+    # The executor thread SCHED_FIFO below the control thread: the OS no longer preempts it
+    # while it holds the GIL the tick waits for.
+    ("executor_fifo", True, ("executor_priority=10",)),
+    ("both", True, ("cameras_in_worker=true", "executor_priority=10")),
     ("process_whole_plan", True, ("plan_ahead_steps=0",)),  # IK of the whole chunk first
-    ("process_normal_prio", True, ("control_priority=0", "executor_priority=0")),
-    ("process_niced_worker", True, ("control_priority=0", "executor_priority=0",
-                                    "worker_nice=10")),
+    ("process_normal_prio", True, ("control_priority=0",)),
+    ("process_niced_worker", True, ("control_priority=0", "worker_nice=10")),
     ("thread_worker", True, ("worker=thread",)),
     # A split pair on this machine: an inference node publishing /xr1/action_chunk and the
     # executor (measured) solving IK and commanding; its "transport" stage is the DDS hop.

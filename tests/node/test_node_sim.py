@@ -39,14 +39,17 @@ def _limits(names):
     return lim
 
 
+@pytest.mark.parametrize("opt_in", [(), ("--set", "cameras_in_worker=true", "--set",
+                                          "executor_priority=10")], ids=["default", "opt_in"])
 def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, probe,
-                                                                      tiny_checkpoint):
+                                                                      tiny_checkpoint, opt_in):
     from xr1_msgs.msg import ActionChunk
 
     from xr1_msgs_py import qos, topics
 
-    # The shipped config: the node on sim time (/clock from the bridge).
-    bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint)
+    # The shipped config: the node on sim time (/clock from the bridge); opt_in: the worker
+    # subscribes to the cameras itself and the executor thread runs SCHED_FIFO.
+    bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint, *opt_in)
     chunks = Listener(ActionChunk, topics.ACTION_CHUNK, qos.CHUNK_QOS)
     try:
         _instruct(probe)

@@ -86,10 +86,11 @@ class NodeConfig:
     # Where inference runs: "process" (own process, images via shared memory) or "thread"
     # (same process; only for comparison in the benchmark: it holds the GIL).
     worker: str = "process"
-    # The process worker subscribes to the cameras itself, so images never enter the process
-    # that ticks at 100 Hz (runtime/camera_feed.py). false: the node subscribes and hands the
-    # images over through shared memory. The thread worker and the fleet role always do that.
-    cameras_in_worker: bool = True
+    # true: the process worker subscribes to the cameras itself, so images never enter the
+    # process that ticks at 100 Hz (runtime/camera_feed.py); false: the node subscribes and
+    # hands the images over through shared memory (the thread worker and the fleet role always
+    # do). Off by default: see executor_priority for what both cost on a 2-core machine.
+    cameras_in_worker: bool = False
     # Extra delay added after each inference [s]: emulates a slower accelerator in tests.
     inference_extra_delay_s: float = 0.0
     # CPU threads torch may use for inference (0: torch's default, one per core). 1 by default:
@@ -108,11 +109,13 @@ class NodeConfig:
     control_priority: int = 50
     # SCHED_FIFO priority of the executor thread, the one that runs every callback (0: normal),
     # below control_priority. The tick needs the GIL, and that thread holds it in each callback:
-    # at normal priority the OS preempted it mid-callback for the sim and the worker, and the
-    # tick waited (a priority inversion). Node bench, this 2-core machine: p99 control period
-    # 13.1-17.4 ms at 0, 10.7-11.1 ms at 10. Its callbacks are short; a busy one still cannot
-    # hold a core from the tick. Applied only with control_priority > 0.
-    executor_priority: int = 10
+    # at normal priority the OS preempts it mid-callback for the sim and the worker, and the
+    # tick waits (a priority inversion). Node bench, 2-core machine: p99 control period 10.9 ms
+    # with 10 and cameras_in_worker, 13.3 ms with neither. Off by default: through the node
+    # with xr1-small on that machine (10 seeds a run) inference p50 was 112 ms with neither and
+    # 140-148 ms with either or both, as the worker lost CPU to the node. Turn both on where the
+    # worker has cores of its own. Applied only with control_priority > 0.
+    executor_priority: int = 0
     # Niceness added to the inference worker process (0..19). 0 by default: SCHED_FIFO already
     # lets the control thread preempt the worker, and a niced worker starves behind any other
     # busy process, so inference goes over budget and the node degrades (measured in the
