@@ -69,7 +69,7 @@ def _worker_main(conn, spec_json: str, shm_name: str, keys: list[str], shape: li
                  camera_node: tuple[str, str] = ("xr1_camera_feed", "/")) -> None:
     """Entry point of the spawned worker process."""
     spec = PolicySpec(**json.loads(spec_json))
-    normal_scheduling()  # spawned from the SCHED_FIFO executor thread, it inherited that
+    normal_scheduling()  # spawned from a SCHED_FIFO thread (executor_priority) it inherits that
     if spec.nice > 0:
         os.nice(spec.nice)  # before loading: the load is CPU-heavy too
     shm = shared_memory.SharedMemory(name=shm_name)
@@ -355,7 +355,7 @@ class ThreadWorker(_Base):
         self._thread.start()
 
     def _run(self) -> None:
-        normal_scheduling()  # started from the SCHED_FIFO executor thread
+        normal_scheduling()  # started from a SCHED_FIFO thread (executor_priority)
         try:
             runner = JobRunner(self._spec)
         except Exception as e:
