@@ -16,7 +16,9 @@ goes on; exit 1 only when nothing at all is readable. Messages are played in fil
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -114,8 +116,12 @@ def run_play(cli: CliNode, args: argparse.Namespace) -> int:
     span = (report.last_ns - first) / 1e9
     print(f"Playing {report.path}: {report.message_count} messages on {len(publishers)} "
           f"topics, {span:.3f} s of recording at rate {args.rate:g}", flush=True)
-    while True:
-        time.sleep(args.delay)  # gives subscribers time to match the new publishers
+    # Ctrl-C ends the playback between two messages. An interrupt raised inside rclpy's calls
+    # (its default) could leave a handle lock held, and the process then hung on exit.
+    stop = threading.Event()
+    if threading.current_thread() is threading.main_thread():  # (main() called in-process)
+        signal.signal(signal.SIGINT, lambda *_: stop.set())
+    while not stop.wait(args.delay):  # the delay gives subscribers time to match
         start = time.monotonic()
         played = 0
         for topic, _type, stamp, data in iter_messages(args.bag):
@@ -123,11 +129,12 @@ def run_play(cli: CliNode, args: argparse.Namespace) -> int:
             if pub is None:
                 continue
             due = start + (stamp - first) / 1e9 / args.rate
-            while clock is not None and clock.next_due < due:
-                _sleep_until(clock.next_due)
+            while clock is not None and clock.next_due < due and not stop.is_set():
+                _sleep_until(clock.next_due, stop)
                 clock.publish(first + int((time.monotonic() - start) * args.rate * 1e9),
                               time.monotonic())
-            _sleep_until(due)
+            if _sleep_until(due, stop):
+                break
             pub.publish(data)
             played += 1
         if clock is not None:
@@ -154,10 +161,9 @@ def _wait_for_subscribers(publishers: list, timeout: float) -> None:
         time.sleep(0.05)
 
 
-def _sleep_until(deadline: float) -> None:
-    delay = deadline - time.monotonic()
-    if delay > 0:
-        time.sleep(delay)
+def _sleep_until(deadline: float, stop: threading.Event) -> bool:
+    """Wait until `deadline` (monotonic); True when interrupted first."""
+    return stop.wait(max(0.0, deadline - time.monotonic()))
 
 
 def _drain(publishers) -> None:
