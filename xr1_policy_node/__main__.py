@@ -93,7 +93,7 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             ctl = getattr(node, "ctl", None)  # the fleet role commands nothing
-            published = ctl.commands_published if ctl is not None else 0
+            published = ctl.executor.commands_published if ctl is not None else 0
             node.hold_and_close()
             node.get_logger().info(f"shut down: robot left holding; commands_published="
                                    f"{published}")

@@ -230,7 +230,7 @@ def test_no_robot_starves_when_every_robot_always_asks(max_batch):
     for r in fleet.robots:
         fleet.instruct(r, f"task of {r.name}")
     fleet.run(6.0)
-    names = {r.ctl.instruction: i for i, r in enumerate(fleet.robots)}
+    names = {r.ctl.episode.instruction: i for i, r in enumerate(fleet.robots)}
     batches = [[names[item.instruction] for item in b.items] for b in fleet.batches()]
     assert len(batches) >= 40 and all(len(b) == max_batch for b in batches)
     served = [i for b in batches for i in b]

@@ -276,7 +276,7 @@ def test_reset_faults_retries_inference(rig_factory):
     assert rig.ctl.reset_faults(rig.now()) == ["model_nan"]
     assert rig.ctl.reset_faults(rig.now()) == []
     rig.run(5.0, until=lambda r: r.mode() == Mode.RUNNING)
-    assert rig.mode() == Mode.RUNNING and rig.ctl.instruction == "wave"
+    assert rig.mode() == Mode.RUNNING and rig.ctl.episode.instruction == "wave"
     assert all(np.all(np.isfinite(c.positions)) for _, c in rig.log)
 
 

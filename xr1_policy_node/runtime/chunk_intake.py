@@ -57,13 +57,21 @@ class ChunkIntake:
     def due(self) -> bool:
         return self._pending is not None and self.requests.can_submit()
 
+    def trigger(self, buffer, scheduler, episode, warm_q, now: float) -> None:
+        """The InferenceLoop's call: solve the waiting chunk when the worker is free (the
+        observation and the chunk timing are the inference node's)."""
+        if self.due():
+            self.request(warm_q, now)
+
     def request(self, warm_q, now: float) -> bool:
         ch, self._pending = self._pending, None
         req = SolveRequest(self.requests.new_id(), ch.episode_id, ch.stamp, ch.actions,
                            ch.reference_q, warm_q)
         return self.requests.submit(req, ch.episode_id, ch.image_stamp, now, chunk=ch)
 
-    def take(self, res: JobResult | None, now: float) -> Taken:
+    def take(self, res: JobResult | None, now: float, episode_id: int = 0) -> Taken:
+        """``episode_id``: the InferenceLoop's signature; chunks of an earlier episode were
+        refused by offer()."""
         done = self.requests.answer(res)
         if done is None:
             return Taken()

@@ -5,7 +5,8 @@ blocking. Times are seconds on the node clock (sim time under use_sim_time). A c
     inference  InferenceLoop (policy only)               -> ChunkFlow -> ChunkScheduler (timing)
     executor   ChunkIntake (IK in the worker)            -> ChunkFlow -> ChunkScheduler -> Executor
 
-Inputs arrive through ``on_*`` (ROS callbacks in the node, or tests); the FaultBook decides
+Inputs arrive through ``on_*`` (ROS callbacks in the node, or tests): images, frames and joint
+states go to the Inputs stage, instructions, e-stop and chunks are wired here; the FaultBook decides
 what holds the robot and what clears it; the Episode is the instruction being run; the
 StatusReport reads mode, faults and status from the stages. Chunks for /xr1/action_chunk
 collect until ``take_published()``, for the node to send from its executor thread.
@@ -13,11 +14,6 @@ collect until ``take_published()``, for the node to send from its executor threa
 
 from __future__ import annotations
 
-import time
-
-import numpy as np
-
-from xr1_policy_node.runtime.camera_feed import FrameError
 from xr1_policy_node.runtime.chunk import Chunk
 from xr1_policy_node.runtime.chunk_flow import ChunkFlow
 from xr1_policy_node.runtime.chunk_intake import ChunkIntake
@@ -25,7 +21,8 @@ from xr1_policy_node.runtime.config import NodeConfig
 from xr1_policy_node.runtime.episode import Episode
 from xr1_policy_node.runtime.executor import Command, Executor
 from xr1_policy_node.runtime.faults import FaultBook
-from xr1_policy_node.runtime.inference_loop import InferenceLoop, Taken
+from xr1_policy_node.runtime.inference_loop import InferenceLoop
+from xr1_policy_node.runtime.inputs import Inputs
 from xr1_policy_node.runtime.instruction import InstructionError, validate_instruction
 from xr1_policy_node.runtime.modes import Mode, StatusSnapshot
 from xr1_policy_node.runtime.motion import MotionStage
@@ -59,49 +56,21 @@ class Controller:
                                       cfg.latency_window)
         else:
             self.loop = InferenceLoop(cfg, self.requests, solve_ik=self.drives)
+        self.source = self.loop or self.intake  # where chunks come from
         self.episode = Episode(always_active=cfg.role == "executor")
         self.estop = False
         self.clock = TickClock(cfg.control_dt, cfg.latency_window)
         self.trace = LatencyTrace(cfg.latency_window)  # where the end-to-end latency goes
         self.executor = Executor(cfg, motion, self.scheduler, self.trace)
-        self.report = StatusReport(self.buffer, self.book, self.scheduler,
-                                   self.loop or self.intake, self.executor, motion,
-                                   supervisor, self.trace, self.clock)
+        self.report = StatusReport(self.buffer, self.book, self.scheduler, self.source,
+                                   self.executor, motion, supervisor, self.trace, self.clock)
         self.flow = ChunkFlow(self.scheduler, self.executor, motion, self.book, self.trace,
                               drives=self.drives, publishes=self.loop is not None)
+        inputs = Inputs(self.buffer, self.book, cfg.time_base)  # no controller state involved
+        self.on_image, self.on_frames = inputs.on_image, inputs.on_frames
+        self.on_joint_state, self.on_bad_input = inputs.on_joint_state, inputs.on_bad_input
 
     # ------------------------------------------------------------------ inputs
-    def on_image(self, key: str, image: np.ndarray, stamp: float, now: float) -> None:
-        if key in self.buffer.camera_keys:
-            try:
-                self.buffer.put_image(key, image, stamp, now)
-            except ValueError as e:
-                self.book.event(f"bad_image:{key}", str(e), now)
-
-    def on_frames(self, events, now: float) -> None:
-        """Frames the worker's own camera feed received (FrameInfo) and camera messages it
-        could not use (FrameError); receive times become node time by their age."""
-        mono = time.monotonic()
-        for ev in events:
-            if isinstance(ev, FrameError):
-                self.on_bad_input(ev.key, ev.code, ev.detail, now)
-                continue
-            received = now - max(0.0, mono - ev.received_mono)
-            stamp = received if self.cfg.time_base == "receive" else ev.stamp
-            if ev.key in self.buffer.camera_keys:
-                self.buffer.put_frame(ev.key, ev.seq, stamp, received)
-
-    def on_joint_state(self, q: np.ndarray, stamp: float, now: float) -> None:
-        try:
-            self.buffer.put_joint_state(q, stamp, now)
-        except ValueError as e:
-            self.book.event("bad_joint_state", str(e), now)
-
-    def on_bad_input(self, source: str, code: str, detail: str, now: float) -> None:
-        """A message that could not even be converted (wrong encoding, missing joints, ...)."""
-        self.buffer.reject(source, code)
-        self.book.event(code, detail, now)
-
     def on_instruction(self, payload: bytes, now: float) -> str:
         """Validate and apply an instruction; returns what happened (for the log)."""
         try:
@@ -109,7 +78,7 @@ class Controller:
         except InstructionError as e:
             self.book.event(e.code, str(e), now)
             return f"rejected: {e}"
-        self._drop_chunk()
+        self.flow.drop()
         self.requests.abandon()  # a result of the old episode is ignored
         if not text:
             self.episode.pause()
@@ -128,7 +97,7 @@ class Controller:
             return None
         first = not self.estop
         self.estop = True
-        self._drop_chunk()
+        self.flow.drop()
         self.requests.abandon()
         if not self.drives or not self.executor.seeded:
             return None  # the next tick holds where the robot is measured to be
@@ -171,12 +140,12 @@ class Controller:
         if not self.drives:  # the inference role: chunk timing and requests only
             mode = self.mode(now)
             if mode == Mode.IDLE or self.book.holding:
-                self._drop_chunk()
+                self.flow.drop()
             elif mode in (Mode.WAITING, Mode.RUNNING, Mode.DEGRADED):
                 self._trigger(now)
             return None
         if self.executor.follow_state(self.buffer, now):
-            self._drop_chunk()  # re-seeded: the robot is not where the chunk assumed
+            self.flow.drop()  # re-seeded: the robot is not where the chunk assumed
         if not self.executor.seeded:
             return None
         mode = self.mode(now)
@@ -184,7 +153,7 @@ class Controller:
             return self.executor.estop_hold(now)
         if mode in (Mode.HOLDING, Mode.IDLE) or self.episode.stopping:
             if mode != Mode.HOLDING or self.book.holding:
-                self._drop_chunk()
+                self.flow.drop()
             # Held for stale inputs only: the chunk stays; on recovery it resumes at the
             # action its timestamps say is due (the ones that passed are skipped).
             cmd = self.executor.hold(now, steps)
@@ -197,25 +166,12 @@ class Controller:
     # ------------------------------------------------------------------ chunks
     def _trigger(self, now: float) -> None:
         warm_q = self.motion.warm_q() if self.drives else None  # IK starts where we command
-        if self.intake is not None:
-            if self.intake.due():
-                self.intake.request(warm_q, now)
-            return
-        if not self.loop.due(self.scheduler):
-            return
-        snap = self.buffer.snapshot(now)
-        if snap is not None:
-            self.loop.request(snap, self.scheduler, self.episode.id, self.episode.instruction,
-                              snap.q if warm_q is None else warm_q, now)
+        self.source.trigger(self.buffer, self.scheduler, self.episode, warm_q, now)
 
     def _take(self, res, now: float) -> None:
-        taken: Taken = (self.intake.take(res, now) if self.intake is not None
-                        else self.loop.take(res, now, self.episode.id))
+        taken = self.source.take(res, now, self.episode.id)
         wanted = not (self.estop or not self.episode.active or self.book.holding)
-        self.flow.take(taken, wanted, self.report.source.scale, now)
-
-    def _drop_chunk(self) -> None:
-        self.flow.drop()
+        self.flow.take(taken, wanted, self.source.scale, now)
 
     def _time_jump(self, old: float, now: float) -> None:
         self.book.forget_events()  # their deadlines are on the old time line
@@ -223,20 +179,11 @@ class Controller:
         self.buffer.clear()
         self.scheduler.reset()
         self.requests.abandon()
-        if self.intake is not None:
-            self.intake.forget()
+        self.source.forget()
         self.episode.time_jumped(now)
         self.executor.void()  # nothing is commanded until a state of the new time line
 
     # ------------------------------------------------------------------ mode & status
-    @property
-    def instruction(self) -> str:
-        return self.episode.instruction
-
-    @property
-    def commands_published(self) -> int:
-        return self.executor.commands_published
-
     def mode(self, now: float) -> Mode:
         return self.report.mode(now, self.estop, self.episode.active)
 

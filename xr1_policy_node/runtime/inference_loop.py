@@ -14,8 +14,9 @@ from typing import NamedTuple
 
 from xr1_policy_node.runtime.chunk import Chunk
 from xr1_policy_node.runtime.config import NodeConfig
+from xr1_policy_node.runtime.episode import Episode
 from xr1_policy_node.runtime.jobs import InferRequest, JobResult
-from xr1_policy_node.runtime.observation import Snapshot
+from xr1_policy_node.runtime.observation import ObservationBuffer, Snapshot
 from xr1_policy_node.runtime.requests import RequestTracker
 from xr1_policy_node.runtime.scheduler import ChunkScheduler
 from xr1_policy_node.runtime.stats import LatencyWindow
@@ -59,6 +60,14 @@ class InferenceLoop:
             return False
         return (scheduler.chunk is None
                 or scheduler.remaining() < self.cfg.trigger_remaining)
+
+    def trigger(self, buffer: ObservationBuffer, scheduler: ChunkScheduler, episode: Episode,
+                warm_q, now: float) -> None:
+        """Request a chunk if one is due and the inputs make an observation; IK starts from
+        ``warm_q`` (None: from the measured state)."""
+        if self.due(scheduler) and (snap := buffer.snapshot(now)) is not None:
+            self.request(snap, scheduler, episode.id, episode.instruction,
+                         snap.q if warm_q is None else warm_q, now)
 
     def request(self, snap: Snapshot, scheduler: ChunkScheduler, episode_id: int,
                 instruction: str, warm_q, now: float) -> bool:
@@ -112,6 +121,10 @@ class InferenceLoop:
             chunk = chunk.with_plan(res.positions, res.base_twist, res.clamps)
             self._partial = 0 if res.complete else chunk.chunk_id
         return Taken(chunk=chunk)
+
+    def forget(self) -> None:
+        """A clock jump: the rest of an incomplete plan belongs to a dropped chunk."""
+        self._partial = 0
 
     def _latency_steps(self, step_dt: float) -> int | None:
         """Chunk steps that pass while a request is in flight (the recent latency, on the chunk
