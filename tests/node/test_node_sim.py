@@ -175,29 +175,36 @@ def test_split_mode_expert_chunks_complete_pick_and_place(procs, probe):
     """The bridge's scripted expert publishes /xr1/action_chunk; the node (executor role, on
     sim time) executes them, 20 seeded episodes at real time (~12 s each; at 2x, on a slow
     2-core machine, the commands' 20 ms lead ran out in delivery and the bridge rejected them;
-    set XR1_EXPERT_EPISODES for fewer). bench/node_expert_eval.py runs the same loop standalone."""
+    set XR1_EXPERT_EPISODES for fewer). No cameras: the expert reads the sim state and the
+    executor role takes no images, so rendering would only load the machine.
+    bench/node_expert_eval.py runs the same loop standalone."""
     import os
 
     n = int(os.environ.get("XR1_EXPERT_EPISODES", "20"))
-    bridge = procs("bridge", bridge_args("--speed", "1", "--ros-args", "-p",
+    bridge = procs("bridge", bridge_args("--speed", "1", "--no-cameras", "--ros-args", "-p",
                                          "expert_enabled:=true"))
     node = procs("node", node_args("--role", "executor"))
     probe.wait_status(lambda s: s.commands_published > 0, 120, "executor publishing")
     results = []
     t_start = time.monotonic()
+    walls = []
     for seed in range(n):
+        t_ep = time.monotonic()
         probe.success = None
         publish_cli("/sim/reset", "std_msgs/msg/String", f"{{data: '{{\"seed\": {seed}}}'}}")
         ok = False
         try:
-            wait_until(lambda: probe.success is True, 90, f"success of episode {seed}")
+            # The expert needs about 12 s; the bridge has no time limit, so one is set here.
+            wait_until(lambda: probe.success is True, 45, f"success of episode {seed}")
             ok = True
         except AssertionError:
             pass
         results.append(ok)
+        walls.append(time.monotonic() - t_ep)
         assert node.alive() and bridge.alive(), node.log()[-2000:]
     s = probe.last_status()
-    print(f"expert via executor: {sum(results)}/{n} episodes succeeded; {status_summary(s)}")
+    print(f"expert via executor: {sum(results)}/{n} episodes succeeded, wall s per episode "
+          f"{[round(w, 1) for w in walls]}; {status_summary(s)}")
     assert sum(results) >= 0.9 * n, results
     checked = _check_splices_on_node_clock(probe.commands_since(t_start))
     assert checked > 500 and s.chunks_received > 20
