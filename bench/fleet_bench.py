@@ -10,6 +10,8 @@ use the same seeds: `max_abs_diff` is the parity of the two (float tolerance, no
 
 Figures are printed and returned, never asserted. `python bench/fleet_bench.py`;
 XR1_FLEET_ROUNDS (default 30) and XR1_FLEET_BUDGET_S (default 100, stops adding rounds).
+On a GPU box (#18's 5B figures): `XR1_FLEET_PRESET=xr1-5b python bench/fleet_bench.py` builds
+the preset with random weights in its dtype on CUDA (XR1_FLEET_DEVICE to choose).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from xr1_policy_node.model import NormStats, Observation, Policy, get_preset  # noqa: E402
 from xr1_policy_node.model.config import XR1Config  # noqa: E402
-from xr1_policy_node.model.modeling import XR1Model  # noqa: E402
+from xr1_policy_node.model.modeling import TORCH_DTYPES, XR1Model  # noqa: E402
 from xr1_policy_node.model.prompt import Preprocessor, load_tokenizer  # noqa: E402
 
 FLEET = (1, 2, 4, 8)  # 8: past the issue's 1/2/4, to see where the gain flattens
@@ -43,9 +45,15 @@ def _obs(cfg: XR1Config, rng: np.random.Generator) -> Observation:
                        rng.uniform(-1, 1, cfg.state_dim).astype(np.float32))
 
 
-def _policy(cfg: XR1Config) -> Policy:
+def _policy(cfg: XR1Config, device: str) -> Policy:
     torch.manual_seed(0)
-    model = XR1Model(cfg).eval()
+    old = torch.get_default_dtype()
+    torch.set_default_dtype(TORCH_DTYPES[cfg.dtype])  # a 5B model is built in bf16 directly
+    try:
+        with torch.device(device):
+            model = XR1Model(cfg).eval()
+    finally:
+        torch.set_default_dtype(old)
     return Policy(model, NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim),
                   Preprocessor(cfg, load_tokenizer()))
 
@@ -54,9 +62,10 @@ def _pct(xs: list[float], q: float) -> float:
     return round(1000 * float(np.percentile(xs, q)), 2)
 
 
-def scaling(rounds: int, budget_s: float, fleet=FLEET) -> dict:
-    cfg = get_preset("tiny")
-    policy = _policy(cfg)
+def scaling(rounds: int, budget_s: float, fleet=FLEET, preset: str = "tiny",
+            device: str = "cpu") -> dict:
+    cfg = get_preset(preset)
+    policy = _policy(cfg, device)
     rng = np.random.default_rng(0)
     # Two observation sets per fleet size, alternated per round: every request brings new images.
     obs = {(k, n): [_obs(cfg, rng) for _ in range(n)] for k in range(2) for n in fleet}
@@ -95,7 +104,8 @@ def scaling(rounds: int, budget_s: float, fleet=FLEET) -> dict:
             diff[n] = max(diff[n], max(float(np.abs(a.actions - b.actions).max())
                                        for a, b in zip(got["seq"], got["batch"], strict=True)))
         done = max(0, r - 1)
-    out: dict[str, object] = {"rounds": done, "wall_s": round(time.perf_counter() - t_start, 1)}
+    out: dict[str, object] = {"rounds": done, "wall_s": round(time.perf_counter() - t_start, 1),
+                              "preset": preset, "device": device}
     for n in fleet:
         for mode in ("seq", "batch"):
             xs = lat[(n, mode)]
@@ -111,7 +121,7 @@ def scaling(rounds: int, budget_s: float, fleet=FLEET) -> dict:
 
 
 def table(res: dict, fleet=FLEET) -> str:
-    lines = [f"tiny, CPU, {THREADS} thread, {res['rounds']} rounds ({res['wall_s']} s); latency from the "
+    lines = [f"{res['preset']}, {res['device']}, {THREADS} CPU thread, {res['rounds']} rounds ({res['wall_s']} s); latency from the "
              "moment all N requests are due", "",
              "  N | mode       | chunks/s | p50 ms  | p99 ms  | batched vs one-by-one       | batch stages ms",
              "----|------------|----------|---------|---------|-----------------------------|"
@@ -135,8 +145,10 @@ def table(res: dict, fleet=FLEET) -> str:
 
 def run() -> dict:
     torch.set_num_threads(THREADS)
+    device = os.environ.get("XR1_FLEET_DEVICE", "cuda" if torch.cuda.is_available() else "cpu")
     res = scaling(int(os.environ.get("XR1_FLEET_ROUNDS", "30")),
-                  float(os.environ.get("XR1_FLEET_BUDGET_S", "100")))
+                  float(os.environ.get("XR1_FLEET_BUDGET_S", "100")),
+                  preset=os.environ.get("XR1_FLEET_PRESET", "tiny"), device=device)
     res["cpu_threads"] = THREADS
     print(table(res))
     return res
