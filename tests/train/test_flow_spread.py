@@ -1,0 +1,24 @@
+"""eval.flow_spread: sampled noise spreads the chunk, noise 0 does not, the served config is
+put back afterwards."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from xr1_policy_node.eval.flow_spread import _scenes, measure, table
+
+
+def test_spread_is_measured_per_step_count_and_the_served_config_is_restored(tmp_path):
+    from xr1_policy_node.demo import make_tiny_checkpoint
+    from xr1_policy_node.model import Policy
+
+    policy = Policy.from_checkpoint(make_tiny_checkpoint(str(tmp_path / "tiny")))
+    served = policy.cfg
+    rows = measure(policy, _scenes("checkpoints/sim_small.yaml", [0], settle_steps=5), 3, [2, 5])
+    assert [(r.seed, r.steps) for r in rows] == [(0, 2), (0, 5)]
+    for r in rows:
+        figures = [r.std_all, r.std_first6, r.std_last6, r.mean_vs_noise0, r.noise0_abs]
+        assert np.all(np.isfinite(figures)), r
+        assert r.std_all > 0  # three noise seeds, three different chunks
+    assert policy.cfg == served and policy.model.cfg == served
+    assert table(rows).count("\n") == 3

@@ -1,0 +1,116 @@
+"""How much sampled flow noise moves a checkpoint's chunks, and whether finer integration helps.
+
+`python -m xr1_policy_node.eval.flow_spread --checkpoint DIR [--sim-config F] [--seeds 0:3]
+[--samples 12] [--steps 5,10,20]`
+
+For each seed's first scene (the sim stepped 0.5 s from the reset, rendered as the bridge
+does), the chunk is sampled with noise_scale 1 under `--samples` noise seeds, for each number
+of Euler steps (step size 1 / steps), and once with noise 0. Printed per row, in decoded action
+units: the standard deviation over the samples (all steps of the chunk, its first 6, its last
+6) and how far the samples' mean lies from the noise-0 chunk. If the spread falls as the steps
+grow, it is integration error; if it does not, the learned field carries the noise through.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from xr1_policy_node.eval.run import parse_seeds
+
+
+@dataclass(frozen=True)
+class SpreadRow:
+    seed: int
+    steps: int
+    std_all: float
+    std_first6: float
+    std_last6: float
+    mean_vs_noise0: float
+    noise0_abs: float
+
+
+def _scenes(sim_config: str, seeds, settle_steps: int = 50):
+    """(observation, instruction) of each seed's scene, with the robot's own state vector."""
+    from sim_bridge.config import SimConfig
+    from sim_bridge.render import CameraRenderer
+    from sim_bridge.sim import SimCore
+    from xr1_msgs_py.params import load_params
+    from xr1_policy_node.kinematics import RobotDescription
+    from xr1_policy_node.kinematics.codec import ActionCodec
+    from xr1_policy_node.kinematics.names import CAMERAS, ROBOT_YAML
+    from xr1_policy_node.model import Observation
+    from xr1_policy_node.paths import resolve_path
+
+    cfg = load_params(resolve_path(sim_config), "sim_bridge", SimConfig)
+    sim = SimCore(cfg)
+    renderer = CameraRenderer(sim.model, cfg.camera_width, cfg.camera_height, dict(CAMERAS))
+    codec = ActionCodec(RobotDescription.load(ROBOT_YAML))
+    try:
+        for seed in seeds:
+            spec = sim.reset(seed=seed)
+            for _ in range(settle_steps):
+                sim.step_control()
+            images = renderer.render(sim.snapshot())
+            yield seed, Observation(images=images, state=codec.state_vector(sim.joint_positions())), \
+                spec.instruction
+    finally:
+        renderer.close()
+
+
+def measure(policy, scenes, samples: int, steps_list) -> list[SpreadRow]:
+    def configure(**kw) -> None:  # the model reads num_steps, step_dt and noise_scale per call
+        policy.model.cfg = policy.cfg = replace(policy.cfg, **kw)
+
+    served = policy.cfg
+    rows = []
+    try:
+        for seed, obs, instruction in scenes:
+            for steps in steps_list:
+                configure(num_steps=steps, step_dt=1.0 / steps, noise_scale=1.0)
+                chunks = np.stack([policy.infer(obs, instruction, seed=s).actions
+                                   for s in range(samples)])
+                configure(noise_scale=0.0)
+                noise0 = policy.infer(obs, instruction, seed=0).actions
+                sd = chunks.std(axis=0)
+                rows.append(SpreadRow(seed, steps, float(sd.mean()), float(sd[:6].mean()),
+                                      float(sd[-6:].mean()),
+                                      float(np.abs(chunks.mean(axis=0) - noise0).mean()),
+                                      float(np.abs(noise0).mean())))
+    finally:
+        configure(num_steps=served.num_steps, step_dt=served.step_dt,
+                  noise_scale=served.noise_scale)
+    return rows
+
+
+def table(rows: list[SpreadRow]) -> str:
+    out = ["| seed | Euler steps | std, whole chunk | std, first 6 | std, last 6 | "
+           "|mean - noise 0| | |noise-0 chunk| |", "|---|---|---|---|---|---|---|"]
+    out += [f"| {r.seed} | {r.steps} | {r.std_all:.4f} | {r.std_first6:.4f} | {r.std_last6:.4f} | "
+            f"{r.mean_vs_noise0:.4f} | {r.noise0_abs:.4f} |" for r in rows]
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m xr1_policy_node.eval.flow_spread",
+                                description=__doc__.split("\n\n")[0])
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--sim-config", default="checkpoints/sim_small.yaml")
+    p.add_argument("--seeds", default="0:3", help="A:B or a,b,c")
+    p.add_argument("--samples", type=int, default=12, help="noise seeds per chunk (>= 2)")
+    p.add_argument("--steps", default="5,10,20", help="Euler step counts, comma-separated")
+    a = p.parse_args(argv)
+    steps = [int(s) for s in a.steps.split(",") if s.strip()]
+    if a.samples < 2 or not steps or min(steps) < 1:
+        p.error("--samples must be >= 2 and --steps positive integers")
+    from xr1_policy_node.model import Policy
+
+    policy = Policy.from_checkpoint(a.checkpoint)
+    print(table(measure(policy, _scenes(a.sim_config, parse_seeds(a.seeds)), a.samples, steps)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
