@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from xr1_policy_node.eval.flow_spread import _scenes, measure, table
+from xr1_policy_node.eval.flow_spread import _scenes, measure, per_entry_table, table
 
 
 def test_spread_is_measured_per_step_count_and_the_served_config_is_restored(tmp_path):
@@ -22,3 +22,10 @@ def test_spread_is_measured_per_step_count_and_the_served_config_is_restored(tmp
         assert r.std_all > 0  # three noise seeds, three different chunks
     assert policy.cfg == served and policy.model.cfg == served
     assert table(rows).count("\n") == 3
+    from xr1_policy_node.kinematics import RobotDescription
+    from xr1_policy_node.kinematics.names import ROBOT_YAML
+
+    layout = RobotDescription.load(ROBOT_YAML).action_layout
+    assert len(rows[0].per_dim_std) == max(e.stop for e in layout.entries)
+    per_entry = per_entry_table(rows, layout)
+    assert "left_ee_pos" in per_entry and per_entry.count("\n") == 3

@@ -7,7 +7,8 @@ For each seed's first scene (the sim stepped 0.5 s from the reset, rendered as t
 does), the chunk is sampled with noise_scale 1 under `--samples` noise seeds, for each number
 of Euler steps (step size 1 / steps), and once with noise 0. Printed per row, in decoded action
 units: the standard deviation over the samples (all steps of the chunk, its first 6, its last
-6) and how far the samples' mean lies from the noise-0 chunk. If the spread falls as the steps
+6) and how far the samples' mean lies from the noise-0 chunk; `--per-entry` splits the spread
+by action-layout entry (each arm's position, rotation, gripper, the base, ...). If the spread falls as the steps
 grow, it is integration error; if it does not, the learned field carries the noise through.
 """
 
@@ -30,6 +31,8 @@ class SpreadRow:
     std_last6: float
     mean_vs_noise0: float
     noise0_abs: float
+    per_dim_std: tuple[float, ...] = ()  # per action dimension, over the whole chunk
+    per_dim_noise0: tuple[float, ...] = ()  # the noise-0 chunk's mean |action| per dimension
 
 
 def _scenes(sim_config: str, seeds, settle_steps: int = 50):
@@ -78,7 +81,9 @@ def measure(policy, scenes, samples: int, steps_list) -> list[SpreadRow]:
                 rows.append(SpreadRow(seed, steps, float(sd.mean()), float(sd[:6].mean()),
                                       float(sd[-6:].mean()),
                                       float(np.abs(chunks.mean(axis=0) - noise0).mean()),
-                                      float(np.abs(noise0).mean())))
+                                      float(np.abs(noise0).mean()),
+                                      tuple(sd.mean(axis=0).tolist()),
+                                      tuple(np.abs(noise0).mean(axis=0).tolist())))
     finally:
         configure(num_steps=served.num_steps, step_dt=served.step_dt,
                   noise_scale=served.noise_scale)
@@ -93,6 +98,20 @@ def table(rows: list[SpreadRow]) -> str:
     return "\n".join(out)
 
 
+def per_entry_table(rows: list[SpreadRow], layout) -> str:
+    """Spread / noise-0 size per action-layout entry (mean over its dimensions): which part of
+    the action the noise moves most, against how much that part moves at all."""
+    entries = [e for e in layout.entries if not e.masked]
+    out = ["| seed | steps | " + " | ".join(e.name for e in entries) + " |",
+           "|---|---|" + "---|" * len(entries)]
+    for r in rows:
+        sd, mag = np.array(r.per_dim_std), np.array(r.per_dim_noise0)
+        cells = [f"{sd[e.start:e.stop].mean():.4f} / {mag[e.start:e.stop].mean():.4f}"
+                 for e in entries]
+        out.append(f"| {r.seed} | {r.steps} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m xr1_policy_node.eval.flow_spread",
                                 description=__doc__.split("\n\n")[0])
@@ -101,6 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", default="0:3", help="A:B or a,b,c")
     p.add_argument("--samples", type=int, default=12, help="noise seeds per chunk (>= 2)")
     p.add_argument("--steps", default="5,10,20", help="Euler step counts, comma-separated")
+    p.add_argument("--per-entry", action="store_true",
+                   help="also print spread / noise-0 size per action-layout entry")
     a = p.parse_args(argv)
     steps = [int(s) for s in a.steps.split(",") if s.strip()]
     if a.samples < 2 or not steps or min(steps) < 1:
@@ -108,7 +129,14 @@ def main(argv: list[str] | None = None) -> int:
     from xr1_policy_node.model import Policy
 
     policy = Policy.from_checkpoint(a.checkpoint)
-    print(table(measure(policy, _scenes(a.sim_config, parse_seeds(a.seeds)), a.samples, steps)))
+    rows = measure(policy, _scenes(a.sim_config, parse_seeds(a.seeds)), a.samples, steps)
+    print(table(rows))
+    if a.per_entry:
+        from xr1_policy_node.kinematics import RobotDescription
+        from xr1_policy_node.kinematics.names import ROBOT_YAML
+
+        print()
+        print(per_entry_table(rows, RobotDescription.load(ROBOT_YAML).action_layout))
     return 0
 
 
