@@ -14,18 +14,24 @@ def test_spread_is_measured_per_step_count_and_the_served_config_is_restored(tmp
 
     policy = Policy.from_checkpoint(make_tiny_checkpoint(str(tmp_path / "tiny")))
     served = policy.cfg
-    rows = measure(policy, _scenes("checkpoints/sim_small.yaml", [0], settle_steps=5), 3, [2, 5])
-    assert [(r.seed, r.steps) for r in rows] == [(0, 2), (0, 5)]
+    scenes = _scenes("checkpoints/sim_small.yaml", [0], ("start", "lift"), settle_steps=5)
+    rows = measure(policy, scenes, 3, [2, 5])
+    assert [(r.seed, r.phase, r.steps) for r in rows] == [
+        (0, "start", 2), (0, "start", 5), (0, "lift", 2), (0, "lift", 5)]
+    # one scene per seed whatever the phase: the same cubes, the arm lifted from home
+    (_, _, start, ins_a), (_, _, lift, ins_b) = _scenes("checkpoints/sim_small.yaml", [0],
+                                                       ("start", "lift"), settle_steps=5)
+    assert ins_a == ins_b and np.abs(start.state - lift.state).max() > 0.05
     for r in rows:
         figures = [r.std_all, r.std_first6, r.std_last6, r.mean_vs_noise0, r.noise0_abs]
         assert np.all(np.isfinite(figures)), r
         assert r.std_all > 0  # three noise seeds, three different chunks
     assert policy.cfg == served and policy.model.cfg == served
-    assert table(rows).count("\n") == 3
+    assert table(rows).count("\n") == 5
     from xr1_policy_node.kinematics import RobotDescription
     from xr1_policy_node.kinematics.names import ROBOT_YAML
 
     layout = RobotDescription.load(ROBOT_YAML).action_layout
     assert len(rows[0].per_dim_std) == max(e.stop for e in layout.entries)
     per_entry = per_entry_table(rows, layout)
-    assert "left_ee_pos" in per_entry and per_entry.count("\n") == 3
+    assert "left_ee_pos" in per_entry and per_entry.count("\n") == 5

@@ -1,10 +1,12 @@
 """How much sampled flow noise moves a checkpoint's chunks, and whether finer integration helps.
 
 `python -m xr1_policy_node.eval.flow_spread --checkpoint DIR [--sim-config F] [--seeds 0:3]
-[--samples 12] [--steps 5,10,20]`
+[--samples 12] [--steps 5,10,20] [--phases start,descend,lift,lower]`
 
-For each seed's first scene (the sim stepped 0.5 s from the reset, rendered as the bridge
-does), the chunk is sampled with noise_scale 1 under `--samples` noise seeds, for each number
+For each seed's scene at each phase ("start": 0.5 s after the reset; a plan phase such as
+"descend", "lift" or "lower": where the Markov expert, the demonstrations' own, has driven the
+robot when that phase begins), rendered as the bridge does (the seeds' scenes are those of
+`eval` and `eval.lockstep` with the same seed list), the chunk is sampled with noise_scale 1 under `--samples` noise seeds, for each number
 of Euler steps (step size 1 / steps), and once with noise 0. Printed per row, in decoded action
 units: the standard deviation over the samples (all steps of the chunk, its first 6, its last
 6) and how far the samples' mean lies from the noise-0 chunk; `--per-entry` splits the spread
@@ -25,6 +27,7 @@ from xr1_policy_node.eval.run import parse_seeds
 @dataclass(frozen=True)
 class SpreadRow:
     seed: int
+    phase: str
     steps: int
     std_all: float
     std_first6: float
@@ -35,32 +38,43 @@ class SpreadRow:
     per_dim_noise0: tuple[float, ...] = ()  # the noise-0 chunk's mean |action| per dimension
 
 
-def _scenes(sim_config: str, seeds, settle_steps: int = 50):
-    """(observation, instruction) of each seed's scene, with the robot's own state vector."""
+def _scenes(sim_config: str, seeds, phases=("start",), settle_steps: int = 50):
+    """(seed, phase, observation, instruction) of each seed's scene at each phase."""
     from sim_bridge.config import SimConfig
+    from sim_bridge.expert_run import run_expert_episode
     from sim_bridge.render import CameraRenderer
     from sim_bridge.sim import SimCore
     from xr1_msgs_py.params import load_params
-    from xr1_policy_node.kinematics import RobotDescription
+    from xr1_policy_node.data.expert_markov import MarkovExpert
+    from xr1_policy_node.kinematics import ChunkSolver, RobotDescription
     from xr1_policy_node.kinematics.codec import ActionCodec
     from xr1_policy_node.kinematics.names import CAMERAS, ROBOT_YAML
     from xr1_policy_node.model import Observation
     from xr1_policy_node.paths import resolve_path
 
     cfg = load_params(resolve_path(sim_config), "sim_bridge", SimConfig)
-    sim = SimCore(cfg)
-    renderer = CameraRenderer(sim.model, cfg.camera_width, cfg.camera_height, dict(CAMERAS))
-    codec = ActionCodec(RobotDescription.load(ROBOT_YAML))
-    try:
-        for seed in seeds:
-            spec = sim.reset(seed=seed)
-            for _ in range(settle_steps):
-                sim.step_control()
-            images = renderer.render(sim.snapshot())
-            yield seed, Observation(images=images, state=codec.state_vector(sim.joint_positions())), \
-                spec.instruction
-    finally:
-        renderer.close()
+    desc = RobotDescription.load(ROBOT_YAML)
+    codec, solver = ActionCodec(desc), ChunkSolver(desc)
+    for phase in phases:
+        # A scene is drawn from (seed, episode number): a fresh sim per phase numbers the
+        # seeds' episodes 1, 2, ... in every phase, as eval and eval.lockstep do.
+        sim = SimCore(cfg)
+        renderer = CameraRenderer(sim.model, cfg.camera_width, cfg.camera_height, dict(CAMERAS))
+        expert = MarkovExpert(sim)
+        try:
+            for seed in seeds:
+                spec = sim.reset(seed=seed)
+                for _ in range(settle_steps):
+                    sim.step_control()
+                if phase != "start":
+                    run_expert_episode(sim, expert, solver, stop_phase=phase)
+                    if expert.phase() != phase:
+                        raise ValueError(f"seed {seed}: the expert never reached {phase!r}")
+                obs = Observation(images=renderer.render(sim.snapshot()),
+                                  state=codec.state_vector(sim.joint_positions()))
+                yield seed, phase, obs, spec.instruction
+        finally:
+            renderer.close()
 
 
 def measure(policy, scenes, samples: int, steps_list) -> list[SpreadRow]:
@@ -70,7 +84,7 @@ def measure(policy, scenes, samples: int, steps_list) -> list[SpreadRow]:
     served = policy.cfg
     rows = []
     try:
-        for seed, obs, instruction in scenes:
+        for seed, phase, obs, instruction in scenes:
             for steps in steps_list:
                 configure(num_steps=steps, step_dt=1.0 / steps, noise_scale=1.0)
                 chunks = np.stack([policy.infer(obs, instruction, seed=s).actions
@@ -78,7 +92,7 @@ def measure(policy, scenes, samples: int, steps_list) -> list[SpreadRow]:
                 configure(noise_scale=0.0)
                 noise0 = policy.infer(obs, instruction, seed=0).actions
                 sd = chunks.std(axis=0)
-                rows.append(SpreadRow(seed, steps, float(sd.mean()), float(sd[:6].mean()),
+                rows.append(SpreadRow(seed, phase, steps, float(sd.mean()), float(sd[:6].mean()),
                                       float(sd[-6:].mean()),
                                       float(np.abs(chunks.mean(axis=0) - noise0).mean()),
                                       float(np.abs(noise0).mean()),
@@ -91,9 +105,9 @@ def measure(policy, scenes, samples: int, steps_list) -> list[SpreadRow]:
 
 
 def table(rows: list[SpreadRow]) -> str:
-    out = ["| seed | Euler steps | std, whole chunk | std, first 6 | std, last 6 | "
-           "|mean - noise 0| | |noise-0 chunk| |", "|---|---|---|---|---|---|---|"]
-    out += [f"| {r.seed} | {r.steps} | {r.std_all:.4f} | {r.std_first6:.4f} | {r.std_last6:.4f} | "
+    out = ["| seed | phase | Euler steps | std, whole chunk | std, first 6 | std, last 6 | "
+           "|mean - noise 0| | |noise-0 chunk| |", "|---|---|---|---|---|---|---|---|"]
+    out += [f"| {r.seed} | {r.phase} | {r.steps} | {r.std_all:.4f} | {r.std_first6:.4f} | {r.std_last6:.4f} | "
             f"{r.mean_vs_noise0:.4f} | {r.noise0_abs:.4f} |" for r in rows]
     return "\n".join(out)
 
@@ -102,13 +116,13 @@ def per_entry_table(rows: list[SpreadRow], layout) -> str:
     """Spread / noise-0 size per action-layout entry (mean over its dimensions): which part of
     the action the noise moves most, against how much that part moves at all."""
     entries = [e for e in layout.entries if not e.masked]
-    out = ["| seed | steps | " + " | ".join(e.name for e in entries) + " |",
-           "|---|---|" + "---|" * len(entries)]
+    out = ["| seed | phase | steps | " + " | ".join(e.name for e in entries) + " |",
+           "|---|---|---|" + "---|" * len(entries)]
     for r in rows:
         sd, mag = np.array(r.per_dim_std), np.array(r.per_dim_noise0)
         cells = [f"{sd[e.start:e.stop].mean():.4f} / {mag[e.start:e.stop].mean():.4f}"
                  for e in entries]
-        out.append(f"| {r.seed} | {r.steps} | " + " | ".join(cells) + " |")
+        out.append(f"| {r.seed} | {r.phase} | {r.steps} | " + " | ".join(cells) + " |")
     return "\n".join(out)
 
 
@@ -120,6 +134,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", default="0:3", help="A:B or a,b,c")
     p.add_argument("--samples", type=int, default=12, help="noise seeds per chunk (>= 2)")
     p.add_argument("--steps", default="5,10,20", help="Euler step counts, comma-separated")
+    p.add_argument("--phases", default="start",
+                   help="comma-separated: start and/or expert plan phases (approach, descend, "
+                        "close, lift, carry, lower, open, ...)")
     p.add_argument("--per-entry", action="store_true",
                    help="also print spread / noise-0 size per action-layout entry")
     a = p.parse_args(argv)
@@ -129,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     from xr1_policy_node.model import Policy
 
     policy = Policy.from_checkpoint(a.checkpoint)
-    rows = measure(policy, _scenes(a.sim_config, parse_seeds(a.seeds)), a.samples, steps)
+    phases = tuple(x.strip() for x in a.phases.split(",") if x.strip())
+    rows = measure(policy, _scenes(a.sim_config, parse_seeds(a.seeds), phases), a.samples, steps)
     print(table(rows))
     if a.per_entry:
         from xr1_policy_node.kinematics import RobotDescription
