@@ -26,6 +26,7 @@ class InlineWorker:
 
     def __init__(self, spec: PolicySpec, clock: Callable[[], float], latency: float) -> None:
         self._runner = JobRunner(spec)
+        self._runner.use_clock(clock)  # a scripted wave on fake time: repeatable runs
         self.source, self.info = self._runner.source, self._runner.info
         self._clock, self._latency = clock, latency
         self._job: tuple[object, float] | None = None  # (request, submitted at)

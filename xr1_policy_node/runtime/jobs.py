@@ -223,6 +223,12 @@ class JobRunner:
                           timings, first=req.plan_first)
         return _with_prefix(res, n_prefix)
 
+    def use_clock(self, clock) -> None:
+        """A scripted policy's wave follows `clock` (an InlineWorker's fake time), not wall
+        time; a model has no clock."""
+        if hasattr(self._policy, "clock"):
+            self._policy.clock = clock
+
     def finish(self) -> JobResult | None:
         """The rest of a plan the last answer left incomplete (None when there is none)."""
         if self._rest is None:

@@ -2,7 +2,8 @@
 
 Like LeRobot's MockPolicy: the runtime and node plumbing is exercised without a model; the
 real model has its own tests and is used by the node tests. Names: ``wave`` (the waist and
-torso follow a slow sine of wall time, so consecutive chunks agree), ``still`` (all zeros),
+torso follow a slow sine of the clock, so consecutive chunks agree: wall time, or the fake
+time of an InlineWorker, so the fake-clock tests are repeatable), ``still`` (all zeros),
 ``nan_after:N`` / ``raise_after:N`` (wave, then NaN actions / an exception from call N on),
 ``nan_once:N`` (wave, NaN actions on call N only: a fault that a retry clears),
 ``sleep:S`` (wave, sleeping S seconds inside every call).
@@ -33,6 +34,7 @@ class ScriptedPolicy:
         self._d = action_dim
         self._mode, self._after, self._sleep = mode, after, sleep_s
         self._amp, self._w = amplitude, 2 * np.pi / period_s
+        self.clock = time.time  # the wave's time base
         self.calls = 0
 
     def infer(self, observation, instruction: str, prefix: np.ndarray | None = None
@@ -45,7 +47,7 @@ class ScriptedPolicy:
             raise RuntimeError(f"scripted failure on call {self.calls}")
         a = np.zeros((HORIZON, self._d), dtype=np.float32)
         if self._mode != "still":
-            t = time.time()
+            t = self.clock()
             steps = t + STEP_DT * np.arange(1, HORIZON + 1)
             delta = self._amp * (np.sin(self._w * steps) - np.sin(self._w * t))
             a[:, WAIST] = delta
