@@ -26,9 +26,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.model_bench import _model  # noqa: E402  (seeded, built in the preset dtype)
 from xr1_policy_node.model import NormStats, Observation, Policy, get_preset  # noqa: E402
 from xr1_policy_node.model.config import XR1Config  # noqa: E402
-from xr1_policy_node.model.modeling import TORCH_DTYPES, XR1Model  # noqa: E402
 from xr1_policy_node.model.prompt import Preprocessor, load_tokenizer  # noqa: E402
 
 FLEET = (1, 2, 4, 8)  # 8: past the 1/2/4, to see where the gain flattens
@@ -46,15 +46,8 @@ def _obs(cfg: XR1Config, rng: np.random.Generator) -> Observation:
 
 
 def _policy(cfg: XR1Config, device: str) -> Policy:
-    torch.manual_seed(0)
-    old = torch.get_default_dtype()
-    torch.set_default_dtype(TORCH_DTYPES[cfg.dtype])  # a 5B model is built in bf16 directly
-    try:
-        with torch.device(device):
-            model = XR1Model(cfg).eval()
-    finally:
-        torch.set_default_dtype(old)
-    return Policy(model, NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim),
+    return Policy(_model(cfg, device),
+                  NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim),
                   Preprocessor(cfg, load_tokenizer()))
 
 
