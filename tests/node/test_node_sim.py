@@ -84,15 +84,18 @@ def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, prob
     assert np.all(pos >= lim.lower - 1e-6) and np.all(pos <= lim.upper + 1e-6)
     assert np.ptp(pos, axis=0).max() > 1e-3, "the policy moved nothing"
     # The simulated joints follow: measured positions track the commands.
+    # The state to compare is the last one heard before the last command of `cmds`: a later
+    # one follows commands that `cmds` does not hold (the node kept ticking after the snapshot).
     with probe.lock:
-        states = list(probe.states)[-50:]
-    idx = [states[-1][1].index(n) for n in names]
-    q = states[-1][2][idx]
+        st_wall, st_names, st_pos = [x for x in probe.states if x[0] <= cmds[-1][0]][-1]
+    idx = [st_names.index(n) for n in names]
+    q = st_pos[idx]
     assert np.all(q >= lim.lower - 0.02) and np.all(q <= lim.upper + 0.02)
     # The sim lags the commands a little (delivery, its own rate limit): the measured state
-    # must match one of the recent commands closely.
-    best = int(np.argmin(np.abs(pos[-60:] - q).max(axis=1)))
-    err = np.abs(pos[-60:][best] - q)
+    # must match one of the commands of the second before it closely.
+    recent = pos[[i for i, c in enumerate(cmds) if st_wall - 1.0 <= c[0] <= st_wall]]
+    best = int(np.argmin(np.abs(recent - q).max(axis=1)))
+    err = np.abs(recent[best] - q)
     worst = names[int(err.argmax())]
     # Random weights may push an arm into the table: most joints track tightly, none far off.
     assert np.median(err) < 0.01 and err.max() < 0.15, \

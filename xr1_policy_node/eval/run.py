@@ -113,10 +113,21 @@ class _Monitor:
     def reset(self, seed: int, target: str = "") -> None:
         """target (a cube colour): that cube is named instead of the seed's draw."""
         spec = {"seed": seed, **({"target": target} if target else {})}
-        self.pub_reset.publish(self._String(data=json.dumps(spec)))
+        self._publish(self.pub_reset, json.dumps(spec))
 
     def instruct(self, text: str) -> None:
-        self.pub_instruction.publish(self._String(data=text))
+        self._publish(self.pub_instruction, text)
+
+    def _publish(self, pub, text: str, match_timeout_s: float = 30.0) -> None:
+        # Hearing the bridge's /sim/task does not mean it has discovered this publisher yet
+        # (discovery is per endpoint pair); a message published before the match is lost.
+        deadline = time.monotonic() + match_timeout_s
+        while pub.get_subscription_count() == 0:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"nothing subscribes to {pub.topic_name} after "
+                                   f"{match_timeout_s:.0f} s")
+            time.sleep(0.05)
+        pub.publish(self._String(data=text))
 
     def close(self) -> None:
         import rclpy
