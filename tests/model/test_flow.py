@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from xr1_policy_node.model.flow import euler_integrate, noisy_actions, sample_tau
+from xr1_policy_node.model.flow import euler_integrate, grid_tau, noisy_actions, sample_tau
 
 from .conftest import make_obs
 
@@ -61,6 +61,20 @@ def test_tau_distribution():
     # Beta(1.5, 1): mean 0.6, CDF u^1.5 -> P(u <= 0.5) = 0.3536
     assert abs(u.mean().item() - 0.6) < 0.005
     assert abs((u <= 0.5).float().mean().item() - 0.5**1.5) < 0.005
+
+
+def test_grid_tau_puts_the_chosen_share_on_the_samplers_euler_points():
+    gen = torch.Generator().manual_seed(0)
+    tau = sample_tau(100_000, gen)
+    assert grid_tau(tau, 0.0, 5, 0.2, gen) is tau  # off: untouched, nothing drawn
+    out = grid_tau(tau, 0.5, 5, 0.2, gen)
+    grid = torch.tensor([0.0, 0.2, 0.4, 0.6, 0.8])
+    on = (out[:, None] - grid[None]).abs().min(dim=1).values < 1e-6
+    assert abs(on.float().mean().item() - 0.5) < 0.01  # a Beta draw lands on a point ~never
+    assert torch.equal(out[~on], tau[~on])
+    counts = torch.stack([((out - g).abs() < 1e-6).sum() for g in grid]).float()
+    assert (counts / counts.sum() - 0.2).abs().max() < 0.01  # each point alike
+    assert grid_tau(tau, 1.0, 5, 0.2, gen).unique().numel() == 5
 
 
 def test_noisy_actions_interpolates():

@@ -116,6 +116,29 @@ def test_release_loss_recipe(small_cfg, tokenizer):
     assert math.isfinite(out["total"])
 
 
+def test_tau_grid_trains_the_field_at_the_samplers_euler_points(small_cfg, tokenizer):
+    cfg = small_cfg.replace(tau_grid_prob=1.0)
+    model = make_model(cfg, seed=0)
+    norm = NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
+    trainer = Trainer(model, Preprocessor(cfg, tokenizer), norm, seed=0)
+    seen = []
+    velocity = model.velocity
+
+    def spy(prefix, state, x, tau, plen, **kw):
+        seen.append(tau.detach().clone())
+        return velocity(prefix, state, x, tau, plen, **kw)
+
+    model.velocity = spy
+    batch = _batch(cfg, np.random.default_rng(1), _targets(cfg), b=4)
+    with torch.no_grad():
+        trainer.losses(batch)
+    points = torch.arange(cfg.num_steps) * cfg.step_dt
+    assert seen[0].numel() == 4 * cfg.flow_samples_per_vlm_pass
+    assert all((points - t).abs().min() < 1e-6 for t in seen[0])
+    with pytest.raises(Exception, match="tau_grid_prob"):
+        small_cfg.replace(tau_grid_prob=1.5)
+
+
 @pytest.mark.parametrize("std", [0.0, 0.5])
 def test_prefix_noise_offsets_the_clean_prefix_the_dit_sees_by_one_offset_per_sample(
         small_cfg, tokenizer, std):

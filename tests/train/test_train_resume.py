@@ -80,11 +80,13 @@ def test_training_cli_from_a_checkpoint_dir_exports_a_servable_policy(tiny_demo,
     with pytest.raises(DatasetError, match="failed episode"):
         main(args)
     assert main([*args, "--include-failed", "--export-noise-scale", "0",
-                 "--prefix-noise", "0.25"]) == 0
+                 "--prefix-noise", "0.25", "--tau-grid", "0.5"]) == 0
     policy = Policy.from_checkpoint(tmp_path / "policy")
     assert policy.cfg.noise_scale == 0.0  # served from the prior's mean, as exported
     assert policy.cfg.prefix_noise_std == 0.25  # what it was trained with, on record
+    assert policy.cfg.tau_grid_prob == 0.5
     assert load_checkpoint(init)[0].cfg.prefix_noise_std == 0.0  # the init is left as it was
+    assert load_checkpoint(init)[0].cfg.tau_grid_prob == 0.0
     rng = np.random.default_rng(0)
     obs = Observation({c: rng.integers(0, 255, (224, 224, 3), dtype=np.uint8)
                        for c in ("ego", "left_wrist", "right_wrist")}, np.zeros(38))

@@ -135,6 +135,11 @@ class XR1Config:
     flow_samples_per_vlm_pass: int = 4  # timesteps per sample sharing one VLM pass
     tau_beta_alpha: float = 1.5  # u ~ Beta(alpha, 1), tau = (1 - u) * tau_scale
     tau_scale: float = 0.999
+    # training: probability that a flow sample's tau is one of the sampler's own Euler points
+    # (0, step_dt, ..., (num_steps - 1) * step_dt) instead of a Beta draw: served, the field is
+    # only ever queried there, and a field that passes noise through there leaks it into the
+    # chunk (noise_scale 1); 0: off
+    tau_grid_prob: float = 0.0
     ntp_weight: float = 0.1  # lambda of L_NTP
     # "paper": L_flow + L_regression + ntp_weight L_NTP (eq. 1); "release": the released
     # trainer's 0.5 weighted MSE + fft_weight FFT loss + 0.5 WTA + 0.5 score (model/train.py)
@@ -181,6 +186,8 @@ class XR1Config:
             raise ConfigError(f"prefix_noise_std must be finite and >= 0, got {self.prefix_noise_std}")
         if self.inference_head == "choice" and self.choice.num_candidates == 0:
             raise ConfigError("inference_head 'choice' needs choice.num_candidates >= 1")
+        if not (0.0 <= self.tau_grid_prob <= 1.0):
+            raise ConfigError(f"tau_grid_prob must be in [0, 1], got {self.tau_grid_prob}")
         if not (0.0 < self.tau_scale <= 1.0) or self.tau_beta_alpha <= 0:
             raise ConfigError("tau_scale must be in (0, 1] and tau_beta_alpha > 0")
         if not self.cameras or len(set(self.cameras)) != len(self.cameras):

@@ -23,6 +23,17 @@ def sample_tau(n: int, generator: torch.Generator, alpha: float = 1.5, scale: fl
     return (1.0 - uni.pow(1.0 / alpha)) * scale
 
 
+def grid_tau(tau: torch.Tensor, prob: float, num_steps: int, dt: float,
+             generator: torch.Generator) -> torch.Tensor:
+    """tau with each entry replaced, with probability `prob`, by one of the Euler sampler's
+    query points i * dt (i in 0..num_steps-1), drawn uniformly."""
+    if prob == 0:
+        return tau  # draws nothing: the Beta-only training stream stays as it was
+    use = torch.rand(tau.shape, generator=generator, device=tau.device) < prob
+    i = torch.randint(0, num_steps, tau.shape, generator=generator, device=tau.device)
+    return torch.where(use, i.to(tau.dtype) * dt, tau)
+
+
 def noisy_actions(actions: torch.Tensor, eps: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
     """tau * a + (1 - tau) * eps, tau broadcast per sample (B,) or per token (B, H)."""
     t = tau.view(*tau.shape, *([1] * (actions.dim() - tau.dim())))

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .flow import euler_integrate, noisy_actions, sample_tau
+from .flow import euler_integrate, grid_tau, noisy_actions, sample_tau
 from .losses import choice_loss, flow_loss, ntp_loss, release_flow_loss
 from .modeling import XR1Model
 from .norm import NormStats
@@ -126,6 +126,7 @@ class Trainer:
         a = acts.repeat_interleave(n, 0)
         eps = torch.randn(a.shape, generator=self.gen, device=a.device)
         tau = sample_tau(b * n, self.gen, cfg.tau_beta_alpha, cfg.tau_scale, a.device)
+        tau = grid_tau(tau, cfg.tau_grid_prob, cfg.num_steps, cfg.step_dt, self.gen)
         plen = self._prefix_lengths(b * n)
         clean = torch.arange(h, device=a.device)[None] < plen[:, None]
         x_t = torch.where(clean[..., None], self._served_prefix(a), noisy_actions(a, eps, tau))

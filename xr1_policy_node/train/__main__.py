@@ -124,6 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--prefix-noise", type=float, default=None, metavar="STD",
                    help="offset the clean prefixes by N(0, STD^2) in normalised units "
                         "(XR1Config.prefix_noise_std; default: the init checkpoint's)")
+    p.add_argument("--tau-grid", type=float, default=None, metavar="P",
+                   help="draw a flow sample's tau from the sampler's Euler points with "
+                        "probability P (XR1Config.tau_grid_prob; default: the init checkpoint's)")
     args = p.parse_args(argv)
 
     from xr1_policy_node.data.dataset import norm_stats
@@ -149,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         init = _with_config(init, out / "init_noprefix", prefix_prob=0.0)
     if args.prefix_noise is not None:
         init = _with_config(init, out / "init_prefix_noise", prefix_noise_std=args.prefix_noise)
+    if args.tau_grid is not None:
+        init = _with_config(init, out / "init_tau_grid", tau_grid_prob=args.tau_grid)
     opt = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr, warmup=args.warmup,
                        seed=args.seed, ckpt_every=args.ckpt_every, val_every=args.val_every,
                        max_minutes=args.max_minutes, threads=args.threads,
