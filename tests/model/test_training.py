@@ -116,8 +116,9 @@ def test_release_loss_recipe(small_cfg, tokenizer):
     assert math.isfinite(out["total"])
 
 
-def test_tau_grid_trains_the_field_at_the_samplers_euler_points(small_cfg, tokenizer):
-    cfg = small_cfg.replace(tau_grid_prob=1.0)
+def _velocity_inputs(cfg, tokenizer, b: int):
+    """One training-loss pass on a random batch; returns the batch and what the DiT's velocity
+    was called with first: (x_t, tau, prefix lengths)."""
     model = make_model(cfg, seed=0)
     norm = NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
     trainer = Trainer(model, Preprocessor(cfg, tokenizer), norm, seed=0)
@@ -125,16 +126,22 @@ def test_tau_grid_trains_the_field_at_the_samplers_euler_points(small_cfg, token
     velocity = model.velocity
 
     def spy(prefix, state, x, tau, plen, **kw):
-        seen.append(tau.detach().clone())
+        seen.append((x.detach().clone(), tau.detach().clone(), plen.clone()))
         return velocity(prefix, state, x, tau, plen, **kw)
 
     model.velocity = spy
-    batch = _batch(cfg, np.random.default_rng(1), _targets(cfg), b=4)
+    batch = _batch(cfg, np.random.default_rng(1), _targets(cfg), b=b)
     with torch.no_grad():
         trainer.losses(batch)
+    return batch, seen[0]
+
+
+def test_tau_grid_trains_the_field_at_the_samplers_euler_points(small_cfg, tokenizer):
+    cfg = small_cfg.replace(tau_grid_prob=1.0)
+    _, (_, tau, _) = _velocity_inputs(cfg, tokenizer, b=4)
     points = torch.arange(cfg.num_steps) * cfg.step_dt
-    assert seen[0].numel() == 4 * cfg.flow_samples_per_vlm_pass
-    assert all((points - t).abs().min() < 1e-6 for t in seen[0])
+    assert tau.numel() == 4 * cfg.flow_samples_per_vlm_pass
+    assert all((points - t).abs().min() < 1e-6 for t in tau)
     with pytest.raises(Exception, match="tau_grid_prob"):
         small_cfg.replace(tau_grid_prob=1.5)
 
@@ -143,22 +150,7 @@ def test_tau_grid_trains_the_field_at_the_samplers_euler_points(small_cfg, token
 def test_prefix_noise_offsets_the_clean_prefix_the_dit_sees_by_one_offset_per_sample(
         small_cfg, tokenizer, std):
     cfg = small_cfg.replace(prefix_prob=1.0, prefix_hide_prob=0.0, prefix_noise_std=std)
-    model = make_model(cfg, seed=0)
-    norm = NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
-    trainer = Trainer(model, Preprocessor(cfg, tokenizer), norm, seed=0)
-    seen = []
-    velocity = model.velocity
-
-    def spy(prefix, state, x, tau, plen, **kw):
-        seen.append((x.detach().clone(), plen.clone()))
-        return velocity(prefix, state, x, tau, plen, **kw)
-
-    model.velocity = spy
-    targets = _targets(cfg)
-    batch = _batch(cfg, np.random.default_rng(1), targets, b=3)
-    with torch.no_grad():
-        trainer.losses(batch)
-    x, plen = seen[0]
+    batch, (x, _, plen) = _velocity_inputs(cfg, tokenizer, b=3)
     a = torch.from_numpy(np.asarray(batch.actions)).repeat_interleave(cfg.flow_samples_per_vlm_pass, 0)
     for i in range(x.shape[0]):
         p = int(plen[i])
