@@ -7,7 +7,7 @@ demos used seeds 3000+), the instruction naming the target cube in a training ph
 The sim runs at half speed. On this 2-core machine the node's inference p50 has ranged from
 74 ms (when the checkpoint was evaluated: 40 / 40) to 115-140 ms on slower days. At that
 latency placing fails more often (CI once made 2 / 5), so the outcome measured the machine
-rather than the checkpoint. At half speed the node sees 60-70 ms of sim time per inference.
+rather than the checkpoint. At half speed inference measured 84-95 ms wall, about 45 ms of sim time.
 That the node keeps up in real time is asserted in tests/node (speed 1).
 """
 
