@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
-from xr1_policy_node.model.flow import euler_integrate, grid_tau, noisy_actions, sample_tau
+from xr1_policy_node.model.flow import (
+    euler_integrate,
+    flow_target,
+    grid_tau,
+    noisy_actions,
+    sample_tau,
+    velocity_from_sample,
+)
 
-from .conftest import make_obs
+from .conftest import make_model, make_obs
 
 
 def test_euler_lands_on_the_point_mass_flow():
@@ -110,3 +118,56 @@ def test_step_count_and_dt_configurable(model, pre, cfg):
     events = []
     model.sample(inputs, state, noise, num_steps=10, dt=0.1, on_event=events.append)
     assert events == ["vlm_prefix"] + [f"euler_step_{i}" for i in range(10)]
+
+
+def test_a_predicted_sample_becomes_the_velocity_that_lands_on_it():
+    gen = torch.Generator().manual_seed(3)
+    a_hat, x = torch.randn(2, 2, 30, 19, generator=gen)
+    tau = torch.tensor([0.0, 0.8])
+    v = velocity_from_sample(a_hat, x, tau)
+    for b in range(2):
+        assert torch.allclose(x[b] + (1 - tau[b]) * v[b], a_hat[b], atol=1e-5)
+    assert torch.isfinite(velocity_from_sample(a_hat, x, torch.ones(2))).all()  # floored, finite
+    eps = torch.randn(30, 19, generator=gen)
+    assert torch.equal(flow_target("sample", a_hat[0], eps), a_hat[0])
+    assert torch.equal(flow_target("velocity", a_hat[0], eps), a_hat[0] - eps)
+
+
+@torch.no_grad()
+@pytest.mark.parametrize("fast", [True, False])
+def test_sample_prediction_lands_on_the_dits_last_sample_whatever_the_noise(cfg, pre, fast):
+    """With flow_prediction "sample" the sampler's last Euler step returns the DiT's last
+    prediction: a DiT that ignores its noisy input gives one chunk for every noise draw (the
+    point of the parametrisation), with the clean prefix held."""
+    model = make_model(cfg.replace(flow_prediction="sample"), seed=2)
+    chunk = torch.randn(1, cfg.chunk_size, cfg.action_dim, generator=torch.Generator().manual_seed(4))
+    ex = model.action_expert
+    ex.step = lambda inp, noisy, cond: chunk.to(noisy.dtype).expand(noisy.shape[0], -1, -1) * inp.keep
+    obs = make_obs(cfg, 6)
+    inputs = pre.batch([(obs.images, "wave")])
+    state = torch.from_numpy(obs.state)[None]
+    outs = [model.sample(inputs, state, torch.randn(1, cfg.chunk_size, cfg.action_dim,
+                                                    generator=torch.Generator().manual_seed(k)),
+                         fast=fast)[0] for k in range(2)]
+    assert torch.allclose(outs[0], chunk, atol=1e-5) and torch.allclose(outs[1], chunk, atol=1e-5)
+    fixed = torch.randn(1, 4, cfg.action_dim)
+    held, _ = model.sample(inputs, state, torch.randn(1, cfg.chunk_size, cfg.action_dim), fixed, fast=fast)
+    assert torch.equal(held[:, :4], fixed)
+    assert torch.allclose(held[:, 4:], chunk[:, 4:], atol=1e-5)
+
+
+@torch.no_grad()
+def test_sample_prediction_fast_and_eager_paths_agree(cfg, pre):
+    model = make_model(cfg.replace(flow_prediction="sample"), seed=5)
+    obs = make_obs(cfg, 7)
+    inputs = pre.batch([(obs.images, "wave")])
+    state = torch.from_numpy(obs.state)[None]
+    noise = torch.randn(1, cfg.chunk_size, cfg.action_dim, generator=torch.Generator().manual_seed(8))
+    fixed = torch.randn(1, 3, cfg.action_dim, generator=torch.Generator().manual_seed(9))
+    fast, _ = model.sample(inputs, state, noise, fixed)
+    eager, _ = model.sample(inputs, state, noise, fixed, fast=False)
+    assert torch.isfinite(fast).all()
+    assert torch.allclose(fast, eager, atol=1e-4)
+    velocity_model = make_model(cfg, seed=5)  # the same weights read as a velocity
+    other, _ = velocity_model.sample(inputs, state, noise, fixed)
+    assert not torch.allclose(fast[:, 3:], other[:, 3:], atol=1e-3)

@@ -116,29 +116,56 @@ def test_release_loss_recipe(small_cfg, tokenizer):
     assert math.isfinite(out["total"])
 
 
-def _velocity_inputs(cfg, tokenizer, b: int):
-    """One training-loss pass on a random batch; returns the batch and what the DiT's velocity
-    was called with first: (x_t, tau, prefix lengths)."""
+def _flow_inputs(cfg, tokenizer, b: int):
+    """One training-loss pass on a random batch; returns the batch and what the DiT was called
+    with first: (x_t, tau, prefix lengths)."""
     model = make_model(cfg, seed=0)
     norm = NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
     trainer = Trainer(model, Preprocessor(cfg, tokenizer), norm, seed=0)
     seen = []
-    velocity = model.velocity
+    flow_output = model.flow_output
 
     def spy(prefix, state, x, tau, plen, **kw):
         seen.append((x.detach().clone(), tau.detach().clone(), plen.clone()))
-        return velocity(prefix, state, x, tau, plen, **kw)
+        return flow_output(prefix, state, x, tau, plen, **kw)
 
-    model.velocity = spy
+    model.flow_output = spy
     batch = _batch(cfg, np.random.default_rng(1), _targets(cfg), b=b)
     with torch.no_grad():
         trainer.losses(batch)
     return batch, seen[0]
 
 
+@pytest.mark.parametrize("prediction", ["velocity", "sample"])
+def test_the_flow_loss_compares_the_dit_output_with_what_the_config_says_it_predicts(
+        small_cfg, tokenizer, prediction):
+    """A DiT that outputs exactly its target scores zero flow loss; the other target does not."""
+    cfg = small_cfg.replace(flow_prediction=prediction)
+    model = make_model(cfg, seed=0)
+    norm = NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
+    trainer = Trainer(model, Preprocessor(cfg, tokenizer), norm, seed=0)
+    batch = _batch(cfg, np.random.default_rng(1), _targets(cfg), b=2)
+    a = torch.from_numpy(np.asarray(batch.actions, dtype=np.float32)).repeat_interleave(
+        cfg.flow_samples_per_vlm_pass, 0)
+
+    def oracle(prefix, state, x, tau, plen, **kw):
+        t = tau[:, None, None]
+        eps = (x - t * a) / (1 - t)  # the noise this x_t was made from (no clean prefix here)
+        return a if prediction == "sample" else a - eps
+
+    other = "velocity" if prediction == "sample" else "sample"
+    with torch.no_grad():
+        model.flow_output = oracle
+        assert float(trainer.losses(batch)["flow"]) < 1e-6
+        trainer.cfg = cfg.replace(flow_prediction=other)  # the same output read as the other
+        assert float(trainer.losses(batch)["flow"]) > 0.1
+    with pytest.raises(Exception, match="flow_prediction"):
+        small_cfg.replace(flow_prediction="epsilon")
+
+
 def test_tau_grid_trains_the_field_at_the_samplers_euler_points(small_cfg, tokenizer):
     cfg = small_cfg.replace(tau_grid_prob=1.0)
-    _, (_, tau, _) = _velocity_inputs(cfg, tokenizer, b=4)
+    _, (_, tau, _) = _flow_inputs(cfg, tokenizer, b=4)
     points = torch.arange(cfg.num_steps) * cfg.step_dt
     assert tau.numel() == 4 * cfg.flow_samples_per_vlm_pass
     assert all((points - t).abs().min() < 1e-6 for t in tau)
@@ -150,7 +177,7 @@ def test_tau_grid_trains_the_field_at_the_samplers_euler_points(small_cfg, token
 def test_prefix_noise_offsets_the_clean_prefix_the_dit_sees_by_one_offset_per_sample(
         small_cfg, tokenizer, std):
     cfg = small_cfg.replace(prefix_prob=1.0, prefix_hide_prob=0.0, prefix_noise_std=std)
-    batch, (x, _, plen) = _velocity_inputs(cfg, tokenizer, b=3)
+    batch, (x, _, plen) = _flow_inputs(cfg, tokenizer, b=3)
     a = torch.from_numpy(np.asarray(batch.actions)).repeat_interleave(cfg.flow_samples_per_vlm_pass, 0)
     for i in range(x.shape[0]):
         p = int(plen[i])

@@ -20,6 +20,7 @@ ACTION_KINDS: frozenset[str] = frozenset(
 )
 INFERENCE_HEADS: frozenset[str] = frozenset({"flow", "choice"})
 DTYPES: frozenset[str] = frozenset({"float32", "bfloat16", "float16"})
+FLOW_PREDICTIONS: frozenset[str] = frozenset({"velocity", "sample"})
 
 
 class ConfigError(ValueError):
@@ -140,6 +141,11 @@ class XR1Config:
     # only ever queried there, and a field that passes noise through there leaks it into the
     # chunk (noise_scale 1); 0: off
     tau_grid_prob: float = 0.0
+    # what the DiT's output means: "velocity" (the release: a - eps) or "sample" (the clean chunk
+    # a; the sampler turns it into the straight path's velocity (a_hat - x) / (1 - tau) and the
+    # flow loss compares chunks). A velocity field must cancel its input's noise to the last
+    # digit; a sample needs none of it, so noise 1 then draws next to the same chunk
+    flow_prediction: str = "velocity"
     ntp_weight: float = 0.1  # lambda of L_NTP
     # "paper": L_flow + L_regression + ntp_weight L_NTP (eq. 1); "release": the released
     # trainer's 0.5 weighted MSE + fft_weight FFT loss + 0.5 WTA + 0.5 score (model/train.py)
@@ -186,6 +192,8 @@ class XR1Config:
             raise ConfigError(f"prefix_noise_std must be finite and >= 0, got {self.prefix_noise_std}")
         if self.inference_head == "choice" and self.choice.num_candidates == 0:
             raise ConfigError("inference_head 'choice' needs choice.num_candidates >= 1")
+        if self.flow_prediction not in FLOW_PREDICTIONS:
+            raise ConfigError(f"flow_prediction {self.flow_prediction!r} not in {sorted(FLOW_PREDICTIONS)}")
         if not (0.0 <= self.tau_grid_prob <= 1.0):
             raise ConfigError(f"tau_grid_prob must be in [0, 1], got {self.tau_grid_prob}")
         if not (0.0 < self.tau_scale <= 1.0) or self.tau_beta_alpha <= 0:

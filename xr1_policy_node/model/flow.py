@@ -1,6 +1,8 @@
 """Flow matching pieces (paper section 2): tau = 1 is clean data, tau = 0 is noise.
 
 noisy = tau * a + (1 - tau) * eps, target velocity a - eps, inference a <- a + dt * v from tau = 0.
+The DiT predicts that velocity (the release), or the clean chunk itself (XR1Config.flow_prediction
+"sample"), which the sampler turns into the velocity of the straight path through x that ends on it.
 """
 
 from __future__ import annotations
@@ -38,6 +40,26 @@ def noisy_actions(actions: torch.Tensor, eps: torch.Tensor, tau: torch.Tensor) -
     """tau * a + (1 - tau) * eps, tau broadcast per sample (B,) or per token (B, H)."""
     t = tau.view(*tau.shape, *([1] * (actions.dim() - tau.dim())))
     return t * actions + (1 - t) * eps
+
+
+# Floor of 1 - tau when a predicted sample becomes a velocity: the sampler never queries past
+# 1 - step_dt, and training draws tau <= tau_scale (0.999), so this only keeps the division finite.
+MIN_REMAINING = 1e-3
+
+
+def flow_target(prediction: str, actions: torch.Tensor, eps: torch.Tensor) -> torch.Tensor:
+    """What the DiT's output is trained towards: the velocity a - eps, or the sample a."""
+    return actions if prediction == "sample" else actions - eps
+
+
+def velocity_from_sample(sample: torch.Tensor, x: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
+    """(a_hat - x) / (1 - tau): the constant velocity that takes x at tau to a_hat at tau = 1.
+
+    An Euler step of dt = 1 - tau with it lands exactly on a_hat, so the sampler's last step
+    returns the model's last predicted sample. tau (B,) or (B, H).
+    """
+    t = tau.view(*tau.shape, *([1] * (x.dim() - tau.dim()))).to(x.dtype)
+    return (sample - x) / (1 - t).clamp_min(MIN_REMAINING)
 
 
 def euler_integrate(

@@ -17,7 +17,7 @@ def masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
 
 
 def flow_loss(v_pred: torch.Tensor, v_target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Mean squared velocity error over unmasked elements."""
+    """Mean squared error of the DiT output against its target (velocity or sample), unmasked elements."""
     return masked_mean((v_pred.float() - v_target.float()).pow(2), mask)
 
 

@@ -18,7 +18,7 @@ from transformers.cache_utils import DynamicCache
 from .choice import ChoiceHead
 from .config import XR1Config
 from .dit import KV, ActionExpert
-from .flow import euler_integrate
+from .flow import euler_integrate, velocity_from_sample
 from .prompt import PrefixInputs
 
 TORCH_DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16, "float16": torch.float16}
@@ -114,13 +114,26 @@ class XR1Model(nn.Module):
         return Prefix(kv, None if mask is None else mask.bool(), start, cands, scores)
 
     # --- the action expert ---------------------------------------------------------------------
-    def velocity(self, prefix: Prefix, state: torch.Tensor, noisy: torch.Tensor, tau: torch.Tensor,
-                 prefix_len: torch.Tensor | int = 0, action_mask: torch.Tensor | None = None,
-                 hidden: torch.Tensor | None = None) -> torch.Tensor:
-        """DiT velocity (B, H, D); tau (B,); zero on the first prefix_len (clean) actions."""
+    def flow_output(self, prefix: Prefix, state: torch.Tensor, noisy: torch.Tensor, tau: torch.Tensor,
+                    prefix_len: torch.Tensor | int = 0, action_mask: torch.Tensor | None = None,
+                    hidden: torch.Tensor | None = None) -> torch.Tensor:
+        """The DiT's output (B, H, D), what cfg.flow_prediction says it predicts (the training
+        target); tau (B,); zero on the first prefix_len (clean) actions."""
         mask = self.action_mask if action_mask is None else action_mask
         return self.action_expert(state.to(self.dtype), noisy.to(self.dtype), tau, prefix.kv,
                                   prefix.start_pos, prefix.ctx_mask, prefix_len, mask, hidden)
+
+    def velocity(self, prefix: Prefix, state: torch.Tensor, noisy: torch.Tensor, tau: torch.Tensor,
+                 prefix_len: torch.Tensor | int = 0, action_mask: torch.Tensor | None = None,
+                 hidden: torch.Tensor | None = None) -> torch.Tensor:
+        """Flow velocity (B, H, D) at (noisy, tau); zero on the first prefix_len (clean) actions."""
+        out = self.flow_output(prefix, state, noisy, tau, prefix_len, action_mask, hidden)
+        if self.cfg.flow_prediction == "velocity":
+            return out
+        h = noisy.shape[1]
+        plen = torch.as_tensor(prefix_len, device=noisy.device).expand(noisy.shape[0])
+        keep = (torch.arange(h, device=noisy.device)[None] >= plen[:, None])[..., None]
+        return velocity_from_sample(out, noisy.to(out.dtype), tau) * keep.to(out.dtype)
 
     def compile_dit(self, **options) -> None:
         """torch.compile the DiT step of the fast path (static shapes: one compile per prompt
@@ -136,9 +149,13 @@ class XR1Model(nn.Module):
         conds = conds.view(num_steps, state.shape[0], 6, -1)  # the adaLN input of each step
         step = getattr(self, "_step", None) or ex.step
         mask = self.action_mask.to(self.dtype)
+        sample = self.cfg.flow_prediction == "sample"
 
         def field(x: torch.Tensor, tau: torch.Tensor, i: int) -> torch.Tensor:
-            return step(inp, x.to(self.dtype) * mask, conds[i]).float()
+            out = step(inp, x.to(self.dtype) * mask, conds[i]).float()
+            if sample:  # the DiT gave the clean chunk: the straight path's velocity to it
+                return velocity_from_sample(out, x.float(), tau) * inp.keep.float()
+            return out
 
         return field
 

@@ -1,6 +1,8 @@
 """One training step, with the paper's loss or the release's (`XR1Config.loss`).
 
 paper:   L = L_flow + (WTA L1 + score regression) + lambda * L_NTP          (eq. 1)
+(L_flow: the DiT output's MSE against the velocity a - eps, or against the chunk a when
+XR1Config.flow_prediction is "sample"; the release's terms compare the same pair)
 release: L = 0.5 weighted MSE + c FFT-over-time + 0.5 WTA L1 + 0.5 score MSE (+ lambda L_NTP
          when text batches are given), the weights the error of a prefix-conditioned sample.
 
@@ -19,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .flow import euler_integrate, grid_tau, noisy_actions, sample_tau
+from .flow import euler_integrate, flow_target, grid_tau, noisy_actions, sample_tau
 from .losses import choice_loss, flow_loss, ntp_loss, release_flow_loss
 from .modeling import XR1Model
 from .norm import NormStats
@@ -131,16 +133,17 @@ class Trainer:
         clean = torch.arange(h, device=a.device)[None] < plen[:, None]
         x_t = torch.where(clean[..., None], self._served_prefix(a), noisy_actions(a, eps, tau))
         mask_n = dim_mask.repeat_interleave(n, 0)
-        v = model.velocity(prefix.repeat(n), state.repeat_interleave(n, 0), x_t, tau, plen,
-                           action_mask=mask_n, hidden=self._hidden_prefix(plen, h))
+        pred = model.flow_output(prefix.repeat(n), state.repeat_interleave(n, 0), x_t, tau, plen,
+                                 action_mask=mask_n, hidden=self._hidden_prefix(plen, h))
+        target = flow_target(cfg.flow_prediction, a, eps)
         flow_mask = mask_n * (~clean).float()[:, :, None]
-        l_flow = flow_loss(v, a - eps, flow_mask)
+        l_flow = flow_loss(pred, target, flow_mask)
         out = {"flow": l_flow}
         if cfg.loss == "release":
             p = int(plen[0])  # one length per batch in this recipe
             weight = self._error_weight(prefix.repeat(n), state.repeat_interleave(n, 0), a, eps, p,
                                         mask_n)
-            rel = release_flow_loss(v[:, p:], (a - eps)[:, p:], mask_n.expand_as(a)[:, p:],
+            rel = release_flow_loss(pred[:, p:], target[:, p:], mask_n.expand_as(a)[:, p:],
                                     weight, self._fft_excluded())
             out.update(mse=rel.mse, fft=rel.fft)
             total = 0.5 * rel.mse + cfg.fft_weight * rel.fft

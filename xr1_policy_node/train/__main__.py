@@ -127,6 +127,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tau-grid", type=float, default=None, metavar="P",
                    help="draw a flow sample's tau from the sampler's Euler points with "
                         "probability P (XR1Config.tau_grid_prob; default: the init checkpoint's)")
+    p.add_argument("--flow-prediction", choices=("velocity", "sample"), default=None,
+                   help="what the DiT predicts: the velocity (the release) or the clean chunk "
+                        "(XR1Config.flow_prediction; default: the init checkpoint's)")
     args = p.parse_args(argv)
 
     from xr1_policy_node.data.dataset import norm_stats
@@ -148,12 +151,12 @@ def main(argv: list[str] | None = None) -> int:
     else:
         norm = norm_stats(arrays.states[train_idx], arrays.actions[train_idx])
     init = out / "init" if (out / "init" / "config.json").is_file() else make_init(arrays.instructions)
-    if args.no_prefix:
-        init = _with_config(init, out / "init_noprefix", prefix_prob=0.0)
-    if args.prefix_noise is not None:
-        init = _with_config(init, out / "init_prefix_noise", prefix_noise_std=args.prefix_noise)
-    if args.tau_grid is not None:
-        init = _with_config(init, out / "init_tau_grid", tau_grid_prob=args.tau_grid)
+    overrides = {k: v for k, v in (("prefix_prob", 0.0 if args.no_prefix else None),
+                                   ("prefix_noise_std", args.prefix_noise),
+                                   ("tau_grid_prob", args.tau_grid),
+                                   ("flow_prediction", args.flow_prediction)) if v is not None}
+    if overrides:
+        init = _with_config(init, out / "init_overrides", **overrides)
     opt = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr, warmup=args.warmup,
                        seed=args.seed, ckpt_every=args.ckpt_every, val_every=args.val_every,
                        max_minutes=args.max_minutes, threads=args.threads,
@@ -177,11 +180,13 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _with_config(init: Path, dst: Path, **fields) -> Path:
-    """A copy of the init checkpoint at `dst` whose config has `fields` changed (made once:
-    a resumed run finds it)."""
-    if not dst.exists():
+    """The init checkpoint copied once to `dst`, its config set to `fields` at every start
+    (a resumed run finds the copy and takes this start's flags)."""
+    if not (dst / "config.json").is_file():
+        shutil.rmtree(dst, ignore_errors=True)  # a copy cut short by a kill
         shutil.copytree(init, dst)
-        _set_config(dst, **fields)
+    shutil.copy2(init / "config.json", dst / "config.json")  # no flag of an earlier start stays
+    _set_config(dst, **fields)
     return dst
 
 
