@@ -80,18 +80,20 @@ def test_training_cli_from_a_checkpoint_dir_exports_a_servable_policy(tiny_demo,
     with pytest.raises(DatasetError, match="failed episode"):
         main(args)
     assert main([*args, "--include-failed", "--export-noise-scale", "0",
-                 "--prefix-noise", "0.25", "--tau-grid", "0.5", "--flow-prediction", "sample"]) == 0
+                 "--prefix-noise", "0.25", "--tau-grid", "0.5", "--flow-prediction", "sample",
+                 "--loss", "release"]) == 0
     policy = Policy.from_checkpoint(tmp_path / "policy")
     assert policy.cfg.noise_scale == 0.0  # served from the prior's mean, as exported
     assert policy.cfg.prefix_noise_std == 0.25  # what it was trained with, on record
     assert policy.cfg.tau_grid_prob == 0.5
-    assert policy.cfg.flow_prediction == "sample"
+    assert (policy.cfg.flow_prediction, policy.cfg.loss) == ("sample", "release")
     # a restart takes its own flags: the one copy of the init is rewritten, not kept as it was
     longer = list(args)
     longer[longer.index("--steps") + 1] = "3"  # one more step: it resumes, trains and saves
     assert main([*longer, "--include-failed", "--tau-grid", "0.25"]) == 0
     again = load_checkpoint(tmp_path / "policy")[0].cfg
-    assert (again.tau_grid_prob, again.prefix_noise_std, again.flow_prediction) == (0.25, 0.0, "velocity")
+    assert (again.tau_grid_prob, again.prefix_noise_std, again.flow_prediction, again.loss) == (
+        0.25, 0.0, "velocity", "paper")
     assert [d.name for d in (tmp_path / "run").iterdir() if d.name.startswith("init")] == ["init_overrides"]
     assert load_checkpoint(init)[0].cfg.prefix_noise_std == 0.0  # the init is left as it was
     assert load_checkpoint(init)[0].cfg.tau_grid_prob == 0.0

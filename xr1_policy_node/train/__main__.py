@@ -130,6 +130,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--flow-prediction", choices=("velocity", "sample"), default=None,
                    help="what the DiT predicts: the velocity (the release) or the clean chunk "
                         "(XR1Config.flow_prediction; default: the init checkpoint's)")
+    p.add_argument("--loss", choices=("paper", "release"), default=None,
+                   help="the paper's flow MSE or the release's weighted MSE + FFT-over-time terms "
+                        "(XR1Config.loss; default: the init checkpoint's)")
     args = p.parse_args(argv)
 
     from xr1_policy_node.data.dataset import norm_stats
@@ -154,7 +157,8 @@ def main(argv: list[str] | None = None) -> int:
     overrides = {k: v for k, v in (("prefix_prob", 0.0 if args.no_prefix else None),
                                    ("prefix_noise_std", args.prefix_noise),
                                    ("tau_grid_prob", args.tau_grid),
-                                   ("flow_prediction", args.flow_prediction)) if v is not None}
+                                   ("flow_prediction", args.flow_prediction),
+                                   ("loss", args.loss)) if v is not None}
     if overrides:
         init = _with_config(init, out / "init_overrides", **overrides)
     opt = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr, warmup=args.warmup,
