@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from xr1_policy_node.eval.flow_spread import _scenes, measure, per_entry_table, table
+from xr1_policy_node.eval.flow_spread import _scenes, measure, per_entry_table, roughness, table
 
 
 def test_spread_is_measured_per_step_count_and_the_served_config_is_restored(tmp_path):
@@ -26,6 +26,7 @@ def test_spread_is_measured_per_step_count_and_the_served_config_is_restored(tmp
         figures = [r.std_all, r.std_first6, r.std_last6, r.mean_vs_noise0, r.noise0_abs]
         assert np.all(np.isfinite(figures)), r
         assert r.std_all > 0  # three noise seeds, three different chunks
+        assert r.rough > 0 and np.isfinite(r.rough_noise0)
     assert policy.cfg == served and policy.model.cfg == served
     assert table(rows).count("\n") == 5
     from xr1_policy_node.kinematics import RobotDescription
@@ -35,3 +36,12 @@ def test_spread_is_measured_per_step_count_and_the_served_config_is_restored(tmp
     assert len(rows[0].per_dim_std) == max(e.stop for e in layout.entries)
     per_entry = per_entry_table(rows, layout)
     assert "left_ee_pos" in per_entry and per_entry.count("\n") == 5
+
+
+def test_roughness_sees_jitter_between_actions_not_smooth_motion():
+    t = np.linspace(0, 1, 30)[None, :, None]
+    ramp = np.concatenate([0.03 * t, np.zeros_like(t)], axis=2)  # a straight move, one idle dim
+    assert roughness(ramp) < 1e-12
+    jitter = ramp + 0.001 * (-1.0) ** np.arange(30)[None, :, None] * np.array([1.0, 0.0])
+    # +-1 mm alternating: second difference 4 mm on the moving dim; the idle one is left out
+    assert np.isclose(roughness(jitter), 0.004)

@@ -9,7 +9,8 @@ robot when that phase begins), rendered as the bridge does (the seeds' scenes ar
 `eval` and `eval.lockstep` with the same seed list), the chunk is sampled with noise_scale 1 under `--samples` noise seeds, for each number
 of Euler steps (step size 1 / steps), and once with noise 0. Printed per row, in decoded action
 units: the standard deviation over the samples (all steps of the chunk, its first 6, its last
-6) and how far the samples' mean lies from the noise-0 chunk; `--per-entry` splits the spread
+6), how far the samples' mean lies from the noise-0 chunk, and how much each jitters from one
+action to the next (`roughness`); `--per-entry` splits the spread
 by action-layout entry (each arm's position, rotation, gripper, the base, ...). If the spread falls as the steps
 grow, it is integration error; if it does not, the learned field carries the noise through.
 """
@@ -34,6 +35,10 @@ class SpreadRow:
     std_last6: float
     mean_vs_noise0: float
     noise0_abs: float
+    # RMS over the chunk of the second difference between consecutive actions (per step^2),
+    # mean over dimensions: a sampled chunk's jitter in time, against the noise-0 chunk's
+    rough: float = 0.0
+    rough_noise0: float = 0.0
     per_dim_std: tuple[float, ...] = ()  # per action dimension, over the whole chunk
     per_dim_noise0: tuple[float, ...] = ()  # the noise-0 chunk's mean |action| per dimension
 
@@ -96,6 +101,7 @@ def measure(policy, scenes, samples: int, steps_list) -> list[SpreadRow]:
                                       float(sd[-6:].mean()),
                                       float(np.abs(chunks.mean(axis=0) - noise0).mean()),
                                       float(np.abs(noise0).mean()),
+                                      roughness(chunks), roughness(noise0[None]),
                                       tuple(sd.mean(axis=0).tolist()),
                                       tuple(np.abs(noise0).mean(axis=0).tolist())))
     finally:
@@ -104,11 +110,21 @@ def measure(policy, scenes, samples: int, steps_list) -> list[SpreadRow]:
     return rows
 
 
+def roughness(chunks: np.ndarray) -> float:
+    """(N, H, D) chunks -> RMS of a[t+1] - 2 a[t] + a[t-1] over samples, steps and dimensions
+    that move: what jitters from one action to the next, not the motion itself."""
+    d2 = np.diff(chunks, n=2, axis=1)
+    moving = np.abs(chunks).max(axis=(0, 1)) > 0  # masked dimensions are zero throughout
+    return float(np.sqrt((d2[..., moving] ** 2).mean())) if moving.any() else 0.0
+
+
 def table(rows: list[SpreadRow]) -> str:
     out = ["| seed | phase | Euler steps | std, whole chunk | std, first 6 | std, last 6 | "
-           "|mean - noise 0| | |noise-0 chunk| |", "|---|---|---|---|---|---|---|---|"]
+           "|mean - noise 0| | |noise-0 chunk| | roughness: noise 1 / noise 0 |",
+           "|---|---|---|---|---|---|---|---|---|"]
     out += [f"| {r.seed} | {r.phase} | {r.steps} | {r.std_all:.4f} | {r.std_first6:.4f} | {r.std_last6:.4f} | "
-            f"{r.mean_vs_noise0:.4f} | {r.noise0_abs:.4f} |" for r in rows]
+            f"{r.mean_vs_noise0:.4f} | {r.noise0_abs:.4f} | {r.rough:.5f} / {r.rough_noise0:.5f} |"
+            for r in rows]
     return "\n".join(out)
 
 
