@@ -26,7 +26,7 @@ bench: setup      ## benchmark figures and ratios; also writes bench/results.jso
 # (checkpoints/sim_small.yaml, six training phrasings), the Markov expert, Qwen3's tokenizer,
 # the release's DiT. Every step resumes after a kill. Review the evaluation, then copy
 # build/xr1-small to checkpoints/xr1-small.
-train-small: setup  ## record 240 Markov-expert demos of the two-slot task (2 processes), train xr1-small in three stages -> build/xr1-small
+train-small: setup  ## record 240 Markov-expert demos of the two-slot task (2 processes), train xr1-small in four stages -> build/xr1-small
 	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_small.yaml --seeds 3000:3240 \
 	  --noise 0.01 --workers 2 --out build/demos_ts
 	# stage 1, the skill: the first 8 frames of every episode drawn 6x as often
@@ -44,7 +44,15 @@ train-small: setup  ## record 240 Markov-expert demos of the two-slot task (2 pr
 	$(PY) -m xr1_policy_node.train --data build/demos_ts --init build/train_small/run_ts_decision/last \
 	  --out build/train_small/run_ts_polish --cache build/train_small/cache_ts --steps 1000 \
 	  --batch-size 16 --lr 1e-4 --seed 0 --ckpt-every 500 --val-every 500 --val-episodes 8 \
-	  --early-frames 8 --early-weight 6 --freeze-embeddings --export build/xr1-small --export-noise-scale 0
+	  --early-frames 8 --early-weight 6 --freeze-embeddings --export build/train_small/xr1-small-velocity \
+	  --export-noise-scale 0
+	# stage 4, noise 1: the DiT predicts the clean chunk, with the release's FFT-over-time loss
+	$(PY) -m xr1_policy_node.train --data build/demos_ts --norm-from-init \
+	  --init build/train_small/xr1-small-velocity --out build/train_small/run_ts_sample \
+	  --cache build/train_small/cache_ts --steps 2000 --batch-size 16 --lr 3e-4 --seed 3 \
+	  --ckpt-every 500 --val-every 500 --val-episodes 8 --early-frames 8 --early-weight 6 \
+	  --freeze-embeddings --flow-prediction sample --loss release --export build/xr1-small \
+	  --export-noise-scale 1
 
 eval: setup       ## 20 held-out seeds, sim in the loop, with the committed checkpoint -> build/eval
 	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --phrasings all --out build/eval

@@ -1,9 +1,9 @@
 # Policy node params for serving checkpoints/xr1-small: config/node.yaml with no clean prefix
-# handed to the model (max_prefix_steps 0). Its Markov-expert demos plan every chunk from the
-# measured state, so a committed prefix is what training showed it; still, in lock step (noise
-# 0) the prefix made 6/10 on tuning seeds 100-109 and 9/10 on seeds 0-9, against 10/10 and 10/10
-# without it: it reached and lifted as often, and placed less (checkpoints/README.md, "Prefix
-# and noise"). Noise 0 is in the checkpoint's own config.json. Chunks still splice by timestamps.
+# handed to the model (max_prefix_steps 0), its one difference. Sampled noise is on (noise_scale
+# 1 in the checkpoint's own config.json, as the paper serves): its stage 4 predicts the clean
+# chunk, and in lock step it made 10/10 at noise 1 on seeds 100-109 and on seeds 0-9. With the
+# prefix it reached and lifted, and placed 0/10 (checkpoints/README.md, "Noise 1 from a sample
+# prediction"). Chunks still splice by timestamps.
 # xr1 policy node parameters (ROS 2 params format). Every key is a field of
 # xr1_policy_node.runtime.config.NodeConfig, where its meaning and unit are documented.
 xr1_policy_node:

@@ -61,6 +61,7 @@ def test_dimensions_come_from_the_tensors(release):
     assert (cfg.num_layers, cfg.dit_layers) == (4, 2)  # a VLM deeper than the DiT
     assert (cfg.dit.hidden_size, cfg.dit.num_attention_heads, cfg.dit.intermediate_size) == (32, 2, 128)
     assert (cfg.state_dim, cfg.action_dim, cfg.dtype, cfg.state_norm) == (60, 60, "bfloat16", "release")
+    assert cfg.flow_prediction == "velocity"  # the release's DiT predicts the velocity
     assert cfg.choice.num_candidates == 0
     # the robot table's layout: grippers as deltas, unused slots masked
     kinds = {e.name: (e.kind, e.masked) for e in cfg.action_layout}

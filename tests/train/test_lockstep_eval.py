@@ -45,7 +45,7 @@ def test_noise_override_is_a_copy_and_leaves_the_checkpoint_alone():
 @pytest.mark.slow
 def test_committed_checkpoint_completes_an_episode_in_lock_step():
     """The committed checkpoint on its two-slot task with its serving params (no clean prefix,
-    noise 0: checkpoints/README.md), 0.1 s modelled latency: seed 0 succeeds with every
+    sampled noise 1: checkpoints/README.md), 0.1 s modelled latency: seed 0 succeeds with every
     milestone, chunks spliced throughout."""
     opt = LockstepOptions(str(CKPT), sim_config="checkpoints/sim_small.yaml",
                           node_config="checkpoints/node_small.yaml", seeds=(0,), latency_s=0.1)

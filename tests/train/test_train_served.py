@@ -1,13 +1,14 @@
 """The committed checkpoint, served by the unchanged policy node, completes the sim task.
 
 Bridge and node run as real processes over rclpy (the eval command's machinery), with the
-checkpoint's serving params (checkpoints/node_small.yaml); 5 held-out seeds (the training
-demos used seeds 3000+), the instruction naming the target cube in a training phrasing.
+checkpoint's serving params (checkpoints/node_small.yaml: no clean prefix; sampled noise 1 from
+the checkpoint's config.json); 5 held-out seeds (the training demos used seeds 3000+), the
+instruction naming the target cube in a training phrasing.
 
 The sim runs at half speed. On this 2-core machine the node's inference p50 has ranged from
-74 ms (when the checkpoint was evaluated: 40 / 40) to 115-140 ms on slower days. At that
-latency placing fails more often (CI once made 2 / 5), so the outcome measured the machine
-rather than the checkpoint. At half speed inference measured 84-95 ms wall, about 45 ms of sim time.
+49-76 ms (the evaluations in checkpoints/README.md) to 115-140 ms on slower days. At that
+latency placing failed more often (the earlier, stage-3 checkpoint once made 2 / 5 in CI), so
+the outcome measured the machine rather than the checkpoint. At half speed inference measured 84-95 ms wall, about 45 ms of sim time.
 That the node keeps up in real time is asserted in tests/node (speed 1).
 """
 
