@@ -38,6 +38,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     names = sorted(p.stem for p in HERE.glob("*_bench.py"))
     if argv:
+        unknown = [a for a in argv if not any(a in n for n in names)]
+        if unknown:  # a typo must not replace the last full run's results.json with nothing
+            print(f"no bench matches {', '.join(unknown)}; benches: {', '.join(names)}", file=sys.stderr)
+            return 2
         names = [n for n in names if any(a in n for a in argv)]
     results = {"machine": machine(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "benches": {}}
     failed = []
