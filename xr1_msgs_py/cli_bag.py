@@ -26,6 +26,7 @@ from typing import Any
 import yaml
 
 from xr1_msgs_py.cli_common import CliError, CliNode, nonnegative_float, positive_float
+from xr1_msgs_py.matching import wait_for_subscribers
 from xr1_msgs_py.msgtools import MessageTypeError, get_message_class
 
 CLOCK_HZ = 40.0  # rosbag2's default for a bare --clock
@@ -151,14 +152,10 @@ def run_play(cli: CliNode, args: argparse.Namespace) -> int:
 
 
 def _wait_for_subscribers(publishers: list, timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while any(p.get_subscription_count() == 0 for p in publishers):
-        if time.monotonic() > deadline:
-            missing = [p.topic_name for p in publishers if p.get_subscription_count() == 0]
-            print(f"WARNING: no subscriber on {missing} after {timeout:g} s; playing anyway",
-                  file=sys.stderr)
-            return
-        time.sleep(0.05)
+    missing = wait_for_subscribers(publishers, timeout)
+    if missing:
+        print(f"WARNING: no subscriber on {missing} after {timeout:g} s; playing anyway",
+              file=sys.stderr)
 
 
 def _sleep_until(deadline: float, stop: threading.Event) -> bool:

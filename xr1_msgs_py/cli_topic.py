@@ -22,6 +22,7 @@ from xr1_msgs_py.cli_common import (
     settled,
 )
 from xr1_msgs_py.hz import DEFAULT_WINDOW_SIZE, TopicHz
+from xr1_msgs_py.matching import wait_for_subscribers
 from xr1_msgs_py.msgtools import get_field, get_message_class, message_to_yaml
 
 
@@ -109,13 +110,9 @@ def run_pub(cli: CliNode, args: argparse.Namespace) -> int:
     wait_for = args.wait_matching_subscriptions
     if wait_for is None:
         wait_for = 1 if times else 0
-    deadline = time.monotonic() + args.max_wait_time_secs
-    while pub.get_subscription_count() < wait_for and cli.ok():
-        if time.monotonic() > deadline:
-            print(f"WARNING: {pub.get_subscription_count()} of {wait_for} matching subscriptions "
-                  f"after {args.max_wait_time_secs} s; publishing anyway", file=sys.stderr)
-            break
-        time.sleep(0.02)
+    if wait_for_subscribers([pub], args.max_wait_time_secs, minimum=wait_for, ok=cli.ok) and cli.ok():
+        print(f"WARNING: {pub.get_subscription_count()} of {wait_for} matching subscriptions "
+              f"after {args.max_wait_time_secs} s; publishing anyway", file=sys.stderr)
     print("publisher: beginning loop", flush=True)
     period = 1.0 / args.rate
     start = time.monotonic()

@@ -26,6 +26,7 @@ import numpy as np
 from sim_bridge.commands import TrajectoryPoint
 from sim_bridge.config import SimConfig
 from xr1_msgs_py import topics
+from xr1_msgs_py.matching import wait_for_subscribers
 from xr1_policy_node.kinematics.names import CAMERA_FRAME_IDS, CAMERAS
 
 LAYOUT_VERSION = "1"
@@ -157,12 +158,11 @@ class DemoRecorder:
         """Wait until every publisher sees the recorder's subscription (discovery)."""
         pubs = [*self.pub_images.values(), self.pub_js, self.pub_instruction, self.pub_chunk,
                 self.pub_task, self.pub_milestones]
-        deadline = time.monotonic() + timeout_s
-        while any(p.get_subscription_count() == 0 for p in pubs):
-            if time.monotonic() > deadline:
-                raise TimeoutError("demo recorder: subscriptions not matched within "
-                                   f"{timeout_s} s (DDS discovery)")
-            self.exe.spin_once(timeout_sec=0.02)
+        missing = wait_for_subscribers(pubs, timeout_s,
+                                       wait=lambda: self.exe.spin_once(timeout_sec=0.02))
+        if missing:
+            raise TimeoutError(f"demo recorder: {missing} not matched within {timeout_s} s "
+                               "(DDS discovery)")
 
     def _drain(self, quiet_s: float = 0.3, timeout_s: float = 5.0) -> None:
         """Let late messages of the previous episode arrive (and be discarded) first."""

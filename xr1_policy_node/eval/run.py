@@ -15,6 +15,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from xr1_msgs_py.matching import wait_for_subscribers
 from xr1_policy_node.harness import Children
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -121,12 +122,9 @@ class _Monitor:
     def _publish(self, pub, text: str, match_timeout_s: float = 30.0) -> None:
         # Hearing the bridge's /sim/task does not mean it has discovered this publisher yet
         # (discovery is per endpoint pair); a message published before the match is lost.
-        deadline = time.monotonic() + match_timeout_s
-        while pub.get_subscription_count() == 0:
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"nothing subscribes to {pub.topic_name} after "
-                                   f"{match_timeout_s:.0f} s")
-            time.sleep(0.05)
+        if wait_for_subscribers([pub], match_timeout_s):
+            raise TimeoutError(f"nothing subscribes to {pub.topic_name} after "
+                               f"{match_timeout_s:.0f} s")
         pub.publish(self._String(data=text))
 
     def close(self) -> None:
