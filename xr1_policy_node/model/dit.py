@@ -207,8 +207,14 @@ class ActionExpert(nn.Module):
         head = torch.cat([self.sink.weight[None].expand(b, -1, -1), self.state_projector(state)[:, None]], 1)
         rope = self.rotary(head, pos[None].expand(3, b, -1))
         mask = self.attention_mask(ctx[0][0].shape[2], b, horizon, ctx_mask, hidden, plen, state.device)
-        keep = (torch.arange(horizon, device=state.device)[None] >= plen[:, None])[..., None]
-        return StepInputs(head, rope, mask, ctx, keep.to(head.dtype))
+        return StepInputs(head, rope, mask, ctx, self.free_actions(plen, horizon).to(head.dtype))
+
+    @staticmethod
+    def free_actions(prefix_len: torch.Tensor, horizon: int) -> torch.Tensor:
+        """(B, H, 1) bool: True on the actions after each sample's clean prefix (the ones the
+        flow moves; the prefix's velocity is forced to 0)."""
+        j = torch.arange(horizon, device=prefix_len.device)
+        return (j[None] >= prefix_len[:, None])[..., None]
 
     def step(self, inp: StepInputs, noisy: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         """One velocity evaluation: noisy (B, H, D) already masked, cond (B, 6, d)."""

@@ -38,8 +38,13 @@ def grid_tau(tau: torch.Tensor, prob: float, num_steps: int, dt: float,
 
 def noisy_actions(actions: torch.Tensor, eps: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
     """tau * a + (1 - tau) * eps, tau broadcast per sample (B,) or per token (B, H)."""
-    t = tau.view(*tau.shape, *([1] * (actions.dim() - tau.dim())))
+    t = _broadcast(tau, actions)
     return t * actions + (1 - t) * eps
+
+
+def _broadcast(tau: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """tau (B,) or (B, H) viewed with trailing 1s to broadcast over `like` (B, H, D)."""
+    return tau.view(*tau.shape, *([1] * (like.dim() - tau.dim())))
 
 
 # Floor of 1 - tau when a predicted sample becomes a velocity: the sampler never queries past
@@ -58,7 +63,7 @@ def velocity_from_sample(sample: torch.Tensor, x: torch.Tensor, tau: torch.Tenso
     An Euler step of dt = 1 - tau with it lands exactly on a_hat, so the sampler's last step
     returns the model's last predicted sample. tau (B,) or (B, H).
     """
-    t = tau.view(*tau.shape, *([1] * (x.dim() - tau.dim()))).to(x.dtype)
+    t = _broadcast(tau, x).to(x.dtype)
     return (sample - x) / (1 - t).clamp_min(MIN_REMAINING)
 
 

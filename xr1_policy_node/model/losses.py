@@ -16,9 +16,9 @@ def masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return (x * mask).sum() / mask.sum().clamp_min(1.0)
 
 
-def flow_loss(v_pred: torch.Tensor, v_target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+def flow_loss(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """Mean squared error of the DiT output against its target (velocity or sample), unmasked elements."""
-    return masked_mean((v_pred.float() - v_target.float()).pow(2), mask)
+    return masked_mean((pred.float() - target.float()).pow(2), mask)
 
 
 @dataclass
@@ -47,13 +47,15 @@ def choice_loss(cands: torch.Tensor, scores: torch.Tensor, target: torch.Tensor,
 
 @dataclass
 class ReleaseFlowLoss:
-    mse: torch.Tensor  # error-weighted velocity MSE
+    mse: torch.Tensor  # error-weighted MSE of the DiT output (velocity or sample)
     fft: torch.Tensor  # weighted |rfft(pred) - rfft(target)| over time
 
 
 def release_flow_loss(v_pred: torch.Tensor, v_target: torch.Tensor, mask: torch.Tensor,
                       weight: torch.Tensor, fft_excluded: list[int]) -> ReleaseFlowLoss:
-    """The Xiaomi-Robotics-1 release's flow terms on the actions after the prefix.
+    """The Xiaomi-Robotics-1 release's flow terms on the actions after the prefix, comparing
+    the DiT output with its target (the velocity in the release; the chunk with
+    flow_prediction "sample").
 
     weight (B, H', D) >= 0 is normalised to mean 1 over the unmasked elements and clamped to
     [0.5, 5]; the FFT term runs over the time axis for samples whose last step has a valid dim,

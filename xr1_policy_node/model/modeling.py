@@ -130,10 +130,9 @@ class XR1Model(nn.Module):
         out = self.flow_output(prefix, state, noisy, tau, prefix_len, action_mask, hidden)
         if self.cfg.flow_prediction == "velocity":
             return out
-        h = noisy.shape[1]
         plen = torch.as_tensor(prefix_len, device=noisy.device).expand(noisy.shape[0])
-        keep = (torch.arange(h, device=noisy.device)[None] >= plen[:, None])[..., None]
-        return velocity_from_sample(out, noisy.to(out.dtype), tau) * keep.to(out.dtype)
+        keep = ActionExpert.free_actions(plen, noisy.shape[1]).to(out.dtype)
+        return velocity_from_sample(out, noisy.to(out.dtype), tau) * keep
 
     def compile_dit(self, **options) -> None:
         """torch.compile the DiT step of the fast path (static shapes: one compile per prompt
