@@ -108,6 +108,28 @@ def test_prefix_comes_back_unchanged(policy, cfg):
     assert not np.array_equal(out.actions[4:], free.actions[4:])
 
 
+def test_a_prefix_drifting_in_a_dimension_the_data_never_moved_is_read_as_still(cfg, tokenizer):
+    """A waist the demos held still has std 0; the re-expressed committed prefix carries its
+    drift (milliradians). The model must see what it was trained on there (0), not the drift
+    divided by the 1e-6 floor."""
+    ident = NormStats.identity(cfg.state_dim, cfg.chunk_size, cfg.action_dim)
+    std = np.ones((cfg.chunk_size, cfg.action_dim))
+    std[:, -1] = 0.0  # the last dimension never moved in the data
+    norm = NormStats(ident.state_q01, ident.state_q99, np.zeros_like(std), std)
+    policy = Policy(make_model(cfg, seed=11), norm, Preprocessor(cfg, tokenizer))
+    still = np.full((3, cfg.action_dim), 0.01, np.float32)
+    still[:, -1] = 0.0
+    drift = still.copy()
+    drift[:, -1] = 0.003
+    obs = make_obs(cfg, 9)
+    a = policy.infer(obs, "go", prefix=still, seed=4).actions
+    b = policy.infer(obs, "go", prefix=drift, seed=4).actions
+    np.testing.assert_array_equal(a[3:], b[3:])
+    np.testing.assert_array_equal(b[:3], drift)  # the committed actions still come back as given
+    normed = norm.normalise_actions(drift)
+    assert np.all(normed[:, -1] == 0) and np.allclose(normed[:, :-1], 0.01)
+
+
 def test_deterministic_with_seed_and_prefix_cache(policy, cfg):
     obs = make_obs(cfg, 6)
     a = policy.infer(obs, "go", seed=1)

@@ -68,9 +68,17 @@ class NormStats:
         return (2.0 * (s - self.state_q01) / span - 1.0).astype(np.float32)
 
     def normalise_actions(self, a: np.ndarray) -> np.ndarray:
-        """a: (..., P, D) with P <= H, step i normalised by row i."""
+        """a: (..., P, D) with P <= H, step i normalised by row i.
+
+        A step and dimension the data never moved (std <= 1e-6) normalises to 0 whatever the
+        value: a committed prefix re-expressed relative to a new state carries the joint's
+        drift there (a waist held still moves by milliradians), and dividing that by the
+        floor handed the model thousands where it had only ever seen 0.
+        """
         p = a.shape[-2]
-        return ((a - self.action_mean[:p]) / np.maximum(self.action_std[:p], _EPS)).astype(np.float32)
+        std = self.action_std[:p]
+        out = (a - self.action_mean[:p]) / np.maximum(std, _EPS)
+        return np.where(std > _EPS, out, 0.0).astype(np.float32)
 
     def denormalise_actions(self, a: np.ndarray) -> np.ndarray:
         p = a.shape[-2]
