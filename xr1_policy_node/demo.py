@@ -5,7 +5,7 @@ Starts `python -m sim_bridge --config SIM` and `python -m xr1_policy_node --conf
 for a bounded time, prints a summary (commands published, status, task success) and stops
 everything cleanly.
 By default it serves the committed `checkpoints/xr1-small` (trained here) on the task variant
-and node params it was trained for (`checkpoints/sim_small.yaml`, `checkpoints/node_small.yaml`).
+it was trained for (`checkpoints/sim_small.yaml`) with the default node params (`config/node.yaml`).
 `--tiny` serves a tiny random-initialised checkpoint made on the spot instead (with
 `config/sim.yaml` and `config/node.yaml`): it moves the robot through the whole stack but does
 not solve the task.
@@ -128,8 +128,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="serve a tiny random checkpoint made on the spot (cannot solve the task)")
     ap.add_argument("--sim-config", help="default: checkpoints/sim_small.yaml for xr1-small, "
                                          "else config/sim.yaml")
-    ap.add_argument("--node-config", help="default: checkpoints/node_small.yaml for xr1-small, "
-                                          "else config/node.yaml")
+    ap.add_argument("--node-config", help="default: config/node.yaml")
     ap.add_argument("--duration", type=float, default=60.0,
                     help="wall seconds to run after the instruction (it stops at success; the "
                          "first chunks after start-up are slow, and a seed needs 11-20 s of sim time)")
@@ -146,8 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         make_tiny_checkpoint(ckpt)
     elif not ckpt:
         ckpt = str(CHECKPOINTS / "xr1-small")
-        sim_cfg, node_cfg = (str(CHECKPOINTS / "sim_small.yaml"),
-                            str(CHECKPOINTS / "node_small.yaml"))
+        sim_cfg = str(CHECKPOINTS / "sim_small.yaml")
         print(f"[demo] serving the committed {ckpt}", flush=True)
     sim_cfg, node_cfg = args.sim_config or sim_cfg, args.node_config or node_cfg
     monitor = Monitor()

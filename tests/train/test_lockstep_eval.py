@@ -44,17 +44,19 @@ def test_noise_override_is_a_copy_and_leaves_the_checkpoint_alone():
 
 @pytest.mark.slow
 def test_committed_checkpoint_completes_an_episode_in_lock_step():
-    """The committed checkpoint on its two-slot task with its serving params (no clean prefix,
-    sampled noise 1: checkpoints/README.md), 0.1 s modelled latency: seed 0 succeeds with every
-    milestone, chunks spliced throughout."""
+    """The committed checkpoint on its two-slot task with the default node params (a clean
+    prefix of up to 6 committed actions, sampled noise 1: checkpoints/README.md), 0.1 s
+    modelled latency: seed 0 succeeds with every milestone, chunks spliced throughout."""
     opt = LockstepOptions(str(CKPT), sim_config="checkpoints/sim_small.yaml",
-                          node_config="checkpoints/node_small.yaml", seeds=(0,), latency_s=0.1)
+                          node_config="config/node.yaml", seeds=(0,), latency_s=0.1)
     [o] = evaluate(opt, progress=lambda _: None)
     assert o.success, o
     assert all(o.milestones.values())
     assert o.chunks >= 5 and np.isfinite(o.jerk_rms)
     assert o.target in o.instruction.split()
-    assert o.prefix_steps and max(o.prefix_steps) == 0  # the prefix is off in these params
+    # the model is handed a committed prefix: every chunk after the first has one (0.1 s of
+    # latency at 30 Hz covers 3 actions, plus the trigger margin)
+    assert o.prefix_steps[0] == 0 and min(o.prefix_steps[1:]) > 0, o.prefix_steps
 
 
 @pytest.mark.slow

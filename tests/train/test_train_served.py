@@ -1,8 +1,8 @@
 """The committed checkpoint, served by the unchanged policy node, completes the sim task.
 
 Bridge and node run as real processes over rclpy (the eval command's machinery), with the
-checkpoint's serving params (checkpoints/node_small.yaml: no clean prefix; sampled noise 1 from
-the checkpoint's config.json); 5 held-out seeds (the training demos used seeds 3000+), the
+default node params (config/node.yaml: a clean prefix of up to 6 committed actions; sampled
+noise 1 from the checkpoint's config.json); 5 held-out seeds (the training demos used seeds 3000+), the
 instruction naming the target cube in a training phrasing.
 
 The sim runs at half speed. On this 2-core machine the node's inference p50 has ranged from

@@ -23,7 +23,7 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", default="checkpoints/xr1-small")
     p.add_argument("--sim-config", default="checkpoints/sim_small.yaml")
-    p.add_argument("--node-config", default="checkpoints/node_small.yaml")
+    p.add_argument("--node-config", default="config/node.yaml")
     p.add_argument("--seeds", default="0:20", help="A:B or a,b,c (held out: training used 1000+)")
     p.add_argument("--speed", type=float, default=1.0, help="sim seconds per wall second")
     p.add_argument("--episode-s", type=float, default=25.0, help="sim s before an episode fails")

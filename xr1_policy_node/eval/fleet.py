@@ -34,7 +34,7 @@ INFERENCE_STATUS = "xr1/inference/status"  # the fleet node's per-robot status, 
 class FleetEvalOptions:
     checkpoint: str = "checkpoints/xr1-small"
     sim_config: str = "checkpoints/sim_small.yaml"
-    node_config: str = "checkpoints/node_small.yaml"
+    node_config: str = "config/node.yaml"
     robots: int = 2
     seeds: tuple[int, ...] = (0, 1)  # dealt out: round r gives robot i seeds[r * robots + i]
     targets: tuple[str, ...] = ("red", "green")  # robot i names targets[i % len]; (): the seed's

@@ -34,7 +34,7 @@ def parse_seeds(text: str) -> tuple[int, ...]:
 class EvalOptions:
     checkpoint: str
     sim_config: str = "checkpoints/sim_small.yaml"
-    node_config: str = "checkpoints/node_small.yaml"
+    node_config: str = "config/node.yaml"
     seeds: tuple[int, ...] = tuple(range(20))
     speed: float = 1.0  # sim s per wall s
     episode_s: float = 25.0  # sim s per episode before it counts as failed
