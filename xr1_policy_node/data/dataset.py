@@ -20,7 +20,7 @@ from xr1_policy_node.model.norm import NormStats
 
 from .reader import DatasetError, Demos, Episode, ReaderOptions, iter_episodes, no_usable
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2  # 2: the committed continuations
 MIN_STATE_SPAN = 1e-3  # a state dim that barely moves gets a unit span, not a 1e-6 one
 
 
@@ -35,6 +35,9 @@ class SampleArrays:
     episode: np.ndarray  # (N,) int32
     instructions: list[str]  # per episode
     sources: list[str]  # per episode: the bag it came from
+    # (N, H, D) float32: the chunk being executed at each sample's frame, relative to its state
+    # (data/committed.py); NaN rows where none was
+    committed: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.states.shape[0])
@@ -89,7 +92,7 @@ class _Builder:
     def __init__(self, cfg: XR1Config) -> None:
         self.cfg = cfg
         self.images: dict[str, list[np.ndarray]] = {cam: [] for cam in cfg.cameras}
-        self.states, self.actions, self.episode, self.masks = [], [], [], []
+        self.states, self.actions, self.episode, self.masks, self.committed = [], [], [], [], []
         self.instructions: list[str] = []
         self.sources: list[str] = []
 
@@ -109,6 +112,8 @@ class _Builder:
             self.images[cam].append(resize_views(e.images[cam], size))
         self.states.append(e.states)
         self.actions.append(e.actions)
+        self.committed.append(np.full(e.actions.shape, np.nan, np.float32) if e.committed is None
+                              else e.committed.astype(np.float32))
         self.episode.append(np.full(len(e), self.count, np.int32))
         self.masks.append(e.action_mask)
         self.instructions.append(e.instruction)
@@ -127,7 +132,8 @@ class _Builder:
             actions=np.concatenate(self.actions).astype(np.float32),
             action_mask=np.logical_and.reduce(self.masks),
             episode=np.concatenate(self.episode),
-            instructions=self.instructions, sources=self.sources)
+            instructions=self.instructions, sources=self.sources,
+            committed=np.concatenate(self.committed))
 
 
 def save_cache(arrays: SampleArrays, out: Path | str, meta: dict | None = None) -> Path:
@@ -137,6 +143,10 @@ def save_cache(arrays: SampleArrays, out: Path | str, meta: dict | None = None) 
         np.save(out / f"images_{cam}.npy", im)
     for name in ("states", "actions", "action_mask", "episode"):
         np.save(out / f"{name}.npy", getattr(arrays, name))
+    committed = arrays.committed
+    if committed is None:
+        committed = np.full(arrays.actions.shape, np.nan, np.float32)
+    np.save(out / "committed.npy", committed)
     (out / "index.json").write_text(json.dumps({
         "version": CACHE_VERSION, "cameras": list(arrays.images), "instructions": arrays.instructions,
         "sources": arrays.sources, "meta": meta or {}}, indent=1))
@@ -152,7 +162,8 @@ def load_cache(path: Path | str) -> tuple[SampleArrays, dict]:
         images={cam: np.load(path / f"images_{cam}.npy", mmap_mode="r") for cam in index["cameras"]},
         states=np.load(path / "states.npy"), actions=np.load(path / "actions.npy"),
         action_mask=np.load(path / "action_mask.npy"), episode=np.load(path / "episode.npy"),
-        instructions=list(index["instructions"]), sources=list(index["sources"]))
+        instructions=list(index["instructions"]), sources=list(index["sources"]),
+        committed=np.load(path / "committed.npy", mmap_mode="r"))
     return arrays, index.get("meta", {})
 
 

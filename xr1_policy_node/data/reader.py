@@ -24,7 +24,8 @@ import numpy as np
 from xr1_policy_node.kinematics.codec import ActionCodec
 from xr1_policy_node.kinematics.description import RobotDescription
 
-from .record import CAMERA_TOPICS, CHUNK_TOPIC, INSTRUCTION_TOPIC, MILESTONES_TOPIC
+from .committed import executing_continuations
+from .record import CAMERA_TOPICS, CHUNK_TOPIC, EXEC_EVERY, INSTRUCTION_TOPIC, MILESTONES_TOPIC
 
 DEFAULT_ROBOT = Path(__file__).resolve().parents[2] / "config/robots/xr1_bimanual/robot.yaml"
 REQUIRED_TOPICS = (*CAMERA_TOPICS.values(), INSTRUCTION_TOPIC, CHUNK_TOPIC)
@@ -44,6 +45,7 @@ class ReaderOptions:
     max_gap_s: float = 0.5  # a longer gap between consecutive chunks or frames skips the bag
     require_success: bool = True  # skip episodes whose /sim/milestones says not placed
     frame_stride: int = 1  # use every k-th chunk
+    exec_every: int = EXEC_EVERY  # the recorder executed every k-th chunk (DemoOptions)
     min_samples: int = 5  # fewer usable samples than this skips the bag
 
 
@@ -59,6 +61,9 @@ class Episode:
     action_mask: np.ndarray  # (D,) bool, False where the layout masks a dimension
     stamps: np.ndarray  # (N,) s
     reference_q: np.ndarray  # (N, n) joint positions (joint_order)
+    # (N, H, D) the chunk the robot was executing at each sample's frame, relative to its state
+    # (data/committed.py); NaN rows where none was (None: not known)
+    committed: np.ndarray | None = None
     unmatched: int = 0  # chunks dropped for lack of a camera frame near their stamp
 
     def __len__(self) -> int:
@@ -154,10 +159,21 @@ def read_episode(path: Path | str, desc: RobotDescription, codec: ActionCodec,
     if len(horizons) != 1:
         raise BadRecording(f"mismatched action layout: chunks of different horizons {sorted(horizons)}")
 
+    all_refs = [_reference_q(c.reference, desc.joint_order) for c in chunks]
+    if not all(np.all(np.isfinite(q)) for q in all_refs):
+        bad = next(c for c, q in zip(chunks, all_refs, strict=True) if not np.all(np.isfinite(q)))
+        raise BadRecording(f"NaN: reference state of chunk {bad.chunk_id}")
+    ids = np.array([c.chunk_id for c in chunks])
+    committed_all = executing_continuations(
+        ids - ids.min(), np.array([c.stamp for c in chunks]),
+        np.stack([np.asarray(c.actions, dtype=np.float32) for c in chunks]), np.stack(all_refs),
+        codec, opt.exec_every, chunks[0].step_dt)
+
     views: dict[str, list[np.ndarray]] = {cam: [] for cam in CAMERA_TOPICS}
-    states, actions, stamps, refs = [], [], [], []
+    states, actions, stamps, refs, committed = [], [], [], [], []
     unmatched = 0
-    for c in chunks[:: opt.frame_stride]:
+    for k in range(0, len(chunks), opt.frame_stride):
+        c = chunks[k]
         picks = {}
         for cam, (fs, msgs) in frames.items():
             i = int(np.argmin(np.abs(fs - c.stamp)))
@@ -166,9 +182,7 @@ def read_episode(path: Path | str, desc: RobotDescription, codec: ActionCodec,
         if len(picks) != len(frames):
             unmatched += 1
             continue
-        q = _reference_q(c.reference, desc.joint_order)
-        if not np.all(np.isfinite(q)):
-            raise BadRecording(f"NaN: reference state of chunk {c.chunk_id}")
+        q = all_refs[k]
         for cam, msg in picks.items():
             try:
                 views[cam].append(image_to_numpy(msg, "rgb8"))
@@ -178,6 +192,7 @@ def read_episode(path: Path | str, desc: RobotDescription, codec: ActionCodec,
         actions.append(np.asarray(c.actions, dtype=np.float32))
         stamps.append(c.stamp)
         refs.append(q)
+        committed.append(committed_all[k])
     if len(states) < opt.min_samples:
         raise BadRecording(f"gap: only {len(states)} chunks have camera frames within "
                            f"{opt.match_tol_s} s (min {opt.min_samples})")
@@ -192,7 +207,8 @@ def read_episode(path: Path | str, desc: RobotDescription, codec: ActionCodec,
         if e.masked:
             mask[e.slice] = False
     return Episode(path, before[-1], images, np.asarray(states, np.float32),
-                   np.stack(actions), mask, np.asarray(stamps), np.asarray(refs), unmatched)
+                   np.stack(actions), mask, np.asarray(stamps), np.asarray(refs),
+                   np.stack(committed), unmatched)
 
 
 def _reference_q(ref, joint_order: tuple[str, ...]) -> np.ndarray:

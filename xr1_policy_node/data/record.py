@@ -32,6 +32,7 @@ from xr1_policy_node.kinematics.names import CAMERA_FRAME_IDS, CAMERAS
 LAYOUT_VERSION = "1"
 GRIPPER_PHASES = ("close", "settle", "open")  # expert phases in which the fingers act
 EXPERT_SOURCE = "scripted_expert"
+EXEC_EVERY = 5  # the robot executes every k-th chunk (5 frames at 15 Hz = 1/3 s)
 # Topics a demonstration holds (the bridge's and the chunk topic); the reader requires them.
 CHUNK_TOPIC = "/xr1/action_chunk"
 JOINT_STATES_TOPIC = "/joint_states"
@@ -49,7 +50,8 @@ CAMERA_TOPICS = {
 class DemoOptions:
     horizon: int = 30  # H, actions per chunk
     step_dt: float = 1.0 / 30.0  # s between actions
-    exec_every: int = 5  # execute every k-th published chunk (5 frames at 15 Hz = 1/3 s)
+    # execute every k-th published chunk; the reader assumes this value (ReaderOptions)
+    exec_every: int = EXEC_EVERY
     noise_m: float = 0.005  # std of the constant EE offset added to executed chunks, m
     settle_s: float = 0.5  # keep recording this long after success
     extra_s: float = 2.0  # give up this long after the plan ends

@@ -21,6 +21,7 @@ ACTION_KINDS: frozenset[str] = frozenset(
 INFERENCE_HEADS: frozenset[str] = frozenset({"flow", "choice"})
 DTYPES: frozenset[str] = frozenset({"float32", "bfloat16", "float16"})
 FLOW_PREDICTIONS: frozenset[str] = frozenset({"velocity", "sample"})
+PREFIX_SOURCES: frozenset[str] = frozenset({"label", "executed"})
 
 
 class ConfigError(ValueError):
@@ -133,6 +134,16 @@ class XR1Config:
     # each of its steps: served, the prefix is the model's own earlier output, not the
     # expert's, and the model should go back to the plan from one that strays (0: off)
     prefix_noise_std: float = 0.0
+    # training: what a clean prefix shows. "label": the label chunk's own first actions (the
+    # release); "executed": the chunk the robot was executing at the sample's frame, where the
+    # data has it (TrainBatch.committed), as the node serves it: it leads the measured state
+    # by the tracking lag, the label's first action does not (data/committed.py)
+    prefix_source: str = "label"
+    # training, with an executed prefix: the target after it eases linearly from the prefix's
+    # last action onto the label over this many steps, so the chunk goes on from what is
+    # committed and is back on the expert's plan from the measured state after them (0: the
+    # label as it is)
+    prefix_ease_steps: int = 0
     flow_samples_per_vlm_pass: int = 4  # timesteps per sample sharing one VLM pass
     tau_beta_alpha: float = 1.5  # u ~ Beta(alpha, 1), tau = (1 - u) * tau_scale
     tau_scale: float = 0.999
@@ -190,6 +201,10 @@ class XR1Config:
             raise ConfigError(f"position_gap must be >= 0, got {self.position_gap}")
         if not (math.isfinite(self.prefix_noise_std) and self.prefix_noise_std >= 0):
             raise ConfigError(f"prefix_noise_std must be finite and >= 0, got {self.prefix_noise_std}")
+        if self.prefix_source not in PREFIX_SOURCES:
+            raise ConfigError(f"prefix_source {self.prefix_source!r} not in {sorted(PREFIX_SOURCES)}")
+        if not (0 <= self.prefix_ease_steps <= self.chunk_size):
+            raise ConfigError(f"prefix_ease_steps must be in [0, chunk_size], got {self.prefix_ease_steps}")
         if self.inference_head == "choice" and self.choice.num_candidates == 0:
             raise ConfigError("inference_head 'choice' needs choice.num_candidates >= 1")
         if self.flow_prediction not in FLOW_PREDICTIONS:

@@ -45,6 +45,10 @@ class TrainBatch:
     actions: np.ndarray  # (B, H, D) denormalised, relative to each observation's state
     action_mask: np.ndarray | None = None  # (B, D) bool, False where the robot lacks a dimension
     ntp: NTPBatch | None = None
+    # (B, H, D) denormalised, relative to each observation's state: the chunk the robot was
+    # executing (data/committed.py), NaN rows where none was; shown as the clean prefix when
+    # XR1Config.prefix_source is "executed"
+    committed: np.ndarray | None = None
 
 
 class Trainer:
@@ -59,6 +63,7 @@ class Trainer:
             [p for p in model.parameters() if p.requires_grad], lr=lr, weight_decay=0.0)
         self.gen = torch.Generator(device=model.device).manual_seed(seed)
         self.max_grad_norm = max_grad_norm
+        self._std = torch.from_numpy(np.maximum(norm.action_std, 1e-6)).to(model.device)
 
     def _inputs(self, batch: TrainBatch):
         cfg = self.cfg
@@ -98,14 +103,39 @@ class Trainer:
         length = torch.randint(1, cfg.max_prefix + 1, (n,), generator=self.gen, device=dev)
         return torch.where(use, length, torch.zeros_like(length))
 
-    def _served_prefix(self, a: torch.Tensor) -> torch.Tensor:
-        """What the clean prefix positions show the model: the expert's actions, or those plus
-        a per-sample offset (prefix_noise_std) that stands for the model's own earlier error."""
+    def _committed(self, batch: TrainBatch) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """The batch's executing chunks, normalised, and which samples have one; None unless
+        the config shows them as prefixes."""
+        if self.cfg.prefix_source != "executed" or batch.committed is None:
+            return None
+        c = np.asarray(batch.committed, dtype=np.float32)
+        if c.shape != np.shape(batch.actions):
+            raise ValueError(f"committed must have the actions' shape {np.shape(batch.actions)}, got {c.shape}")
+        valid = np.isfinite(c).all(axis=(1, 2))
+        c = np.where(valid[:, None, None], c, np.asarray(batch.actions, dtype=np.float32))
+        dev = self.model.device
+        return (torch.from_numpy(self.norm.normalise_actions(c)).to(dev),
+                torch.from_numpy(valid).to(dev))
+
+    def _prefix_and_goal(self, a: torch.Tensor, committed, plen: torch.Tensor
+                         ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(what the clean prefix positions show, the chunk the flow is trained towards).
+
+        Shown: the label's own first actions, or (prefix_source "executed") the executing chunk
+        where the sample has one, plus the prefix_noise_std offset. The goal is the label,
+        eased from an executed prefix's end onto it over prefix_ease_steps."""
+        shown, goal = a, a
+        if committed is not None:
+            comm, valid = committed
+            use = valid & (plen > 0)
+            shown = torch.where(use[:, None, None], comm, a)
+            goal = ease_onto_label(a, comm, torch.where(use, plen, 0), self.cfg.prefix_ease_steps,
+                                   self._std)
         std = self.cfg.prefix_noise_std
-        if std == 0:
-            return a
-        off = torch.randn((a.shape[0], 1, a.shape[2]), generator=self.gen, device=a.device)
-        return a + std * off
+        if std > 0:  # stands for the model's own earlier error
+            off = torch.randn((a.shape[0], 1, a.shape[2]), generator=self.gen, device=a.device)
+            shown = shown + std * off
+        return shown, goal
 
     def _hidden_prefix(self, plen: torch.Tensor, h: int) -> torch.Tensor | None:
         """(N, H) bool: prefix actions hidden from the later tokens (never the last two)."""
@@ -131,18 +161,22 @@ class Trainer:
         tau = grid_tau(tau, cfg.tau_grid_prob, cfg.num_steps, cfg.step_dt, self.gen)
         plen = self._prefix_lengths(b * n)
         clean = torch.arange(h, device=a.device)[None] < plen[:, None]
-        x_t = torch.where(clean[..., None], self._served_prefix(a), noisy_actions(a, eps, tau))
+        committed = self._committed(batch)
+        if committed is not None:
+            committed = tuple(t.repeat_interleave(n, 0) for t in committed)
+        shown, goal = self._prefix_and_goal(a, committed, plen)
+        x_t = torch.where(clean[..., None], shown, noisy_actions(goal, eps, tau))
         mask_n = dim_mask.repeat_interleave(n, 0)
         pred = model.flow_output(prefix.repeat(n), state.repeat_interleave(n, 0), x_t, tau, plen,
                                  action_mask=mask_n, hidden=self._hidden_prefix(plen, h))
-        target = flow_target(cfg.flow_prediction, a, eps)
+        target = flow_target(cfg.flow_prediction, goal, eps)
         flow_mask = mask_n * (~clean).float()[:, :, None]
         l_flow = flow_loss(pred, target, flow_mask)
         out = {"flow": l_flow}
         if cfg.loss == "release":
             p = int(plen[0])  # one length per batch in this recipe
-            weight = self._error_weight(prefix.repeat(n), state.repeat_interleave(n, 0), a, eps, p,
-                                        mask_n)
+            weight = self._error_weight(prefix.repeat(n), state.repeat_interleave(n, 0), goal,
+                                        shown[:, :p], eps, p, mask_n)
             rel = release_flow_loss(pred[:, p:], target[:, p:], mask_n.expand_as(a)[:, p:],
                                     weight, self._fft_excluded())
             out.update(mse=rel.mse, fft=rel.fft)
@@ -168,12 +202,11 @@ class Trainer:
         return [i for e in self.cfg.action_layout if e.kind == "base_vel" for i in range(e.start, e.stop)]
 
     @torch.no_grad()
-    def _error_weight(self, prefix, state, a, eps, p: int, mask) -> torch.Tensor:
-        """The release's per-element weight: |chunk sampled with the prefix - target| on the
-        actions after it (ones without a prefix); normalised and clamped in the loss."""
+    def _error_weight(self, prefix, state, a, fixed, eps, p: int, mask) -> torch.Tensor:
+        """The release's per-element weight: |chunk sampled with the prefix `fixed` - target a|
+        on the actions after it (ones without a prefix); normalised and clamped in the loss."""
         if p == 0:
             return torch.ones_like(a[:, p:])
-        fixed = a[:, :p]
 
         def field(x, tau, _step):
             return self.model.velocity(prefix, state, x, tau, p, action_mask=mask).float()
@@ -198,3 +231,24 @@ class Trainer:
         out = {k: float(v.detach()) for k, v in losses.items()}
         out["grad_norm"] = float(grad_norm)
         return out
+
+
+def ease_onto_label(label: torch.Tensor, prefix: torch.Tensor, plen: torch.Tensor, steps: int,
+                    std: torch.Tensor) -> torch.Tensor:
+    """The label with the gap at each sample's prefix end carried on and faded out.
+
+    label, prefix: (N, H, D) normalised; plen (N,) prefix lengths (0: none); std (H, D) the
+    action stds. In raw units, step i > P - 1 becomes label_i + w_i (prefix - label)_{P-1},
+    w_i = 1 - (i - P + 1) / steps clamped at 0: the chunk goes on from the prefix's last
+    action and is the label again `steps` steps later. Steps up to P - 1 are left as they are.
+    """
+    if steps == 0:
+        return label
+    n, h, _ = label.shape
+    i = torch.arange(h, device=label.device)[None]
+    last = (plen - 1).clamp(min=0)
+    rows = torch.arange(n, device=label.device)
+    gap = (prefix - label)[rows, last] * std[last]  # (N, D), raw units
+    w = (1.0 - (i - last[:, None]).float() / steps).clamp(min=0.0)
+    w = torch.where((i > last[:, None]) & (plen[:, None] > 0), w, torch.zeros_like(w))
+    return label + w[..., None] * gap[:, None, :] / std[None]

@@ -47,7 +47,7 @@ def _config_for(init: str, seed: int, out: Path, tokenizer: str = "qwen3", image
 
 def load_data(args: argparse.Namespace, cfg):
     from xr1_policy_node.data.dataset import arrays_from_bags, load_cache, save_cache
-    from xr1_policy_node.data.reader import ReaderOptions, find_bags
+    from xr1_policy_node.data.reader import DatasetError, ReaderOptions, find_bags
 
     cache = Path(args.cache) if args.cache else None
     key = {"data": [str(p.resolve()) for p in find_bags(args.data)], "max_pixels": cfg.max_pixels,
@@ -56,7 +56,11 @@ def load_data(args: argparse.Namespace, cfg):
     if args.min_samples != ReaderOptions.min_samples:  # (caches built before the flag stay valid)
         key["min_samples"] = args.min_samples
     if cache is not None and (cache / "index.json").is_file():
-        arrays, meta = load_cache(cache)
+        try:
+            arrays, meta = load_cache(cache)
+        except DatasetError as e:  # an older cache version
+            print(f"[train] {e}; rebuilding", flush=True)
+            arrays, meta = None, {}
         if meta.get("key") == key:
             print(f"[train] data from cache {cache}: {len(arrays)} samples, "
                   f"{len(arrays.instructions)} episodes", flush=True)
@@ -127,6 +131,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tau-grid", type=float, default=None, metavar="P",
                    help="draw a flow sample's tau from the sampler's Euler points with "
                         "probability P (XR1Config.tau_grid_prob; default: the init checkpoint's)")
+    p.add_argument("--prefix-source", choices=("label", "executed"), default=None,
+                   help="what a clean prefix shows: the label's own first actions (the release) "
+                        "or the chunk being executed at the frame, as the node serves it "
+                        "(XR1Config.prefix_source; default: the init checkpoint's)")
+    p.add_argument("--prefix-ease", type=int, default=None, metavar="STEPS",
+                   help="with executed prefixes, ease the target from the prefix's end onto the "
+                        "label over STEPS actions (XR1Config.prefix_ease_steps)")
     p.add_argument("--flow-prediction", choices=("velocity", "sample"), default=None,
                    help="what the DiT predicts: the velocity (the release) or the clean chunk "
                         "(XR1Config.flow_prediction; default: the init checkpoint's)")
@@ -158,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
                                    ("prefix_noise_std", args.prefix_noise),
                                    ("tau_grid_prob", args.tau_grid),
                                    ("flow_prediction", args.flow_prediction),
+                                   ("prefix_source", args.prefix_source),
+                                   ("prefix_ease_steps", args.prefix_ease),
                                    ("loss", args.loss)) if v is not None}
     if overrides:
         init = _with_config(init, out / "init_overrides", **overrides)

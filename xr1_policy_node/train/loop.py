@@ -76,11 +76,13 @@ def draw_probabilities(episode: np.ndarray, early_frames: int, weight: float) ->
 
 
 def sample_batch(d: SampleArrays, idx: np.ndarray) -> TrainBatch:
-    """The TrainBatch of samples `idx` of a dataset (views, state, instruction, actions, mask)."""
+    """The TrainBatch of samples `idx` of a dataset (views, state, instruction, actions, mask,
+    executing chunks)."""
     obs = [Observation({cam: np.asarray(d.images[cam][i]) for cam in d.images}, d.states[i])
            for i in idx]
     return TrainBatch(obs, [d.instructions[d.episode[i]] for i in idx], d.actions[idx],
-                      np.repeat(d.action_mask[None], len(idx), 0))
+                      np.repeat(d.action_mask[None], len(idx), 0),
+                      committed=None if d.committed is None else np.asarray(d.committed[idx]))
 
 
 class FineTuner:
