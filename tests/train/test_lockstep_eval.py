@@ -56,7 +56,7 @@ def test_committed_checkpoint_completes_an_episode_in_lock_step():
     assert o.target in o.instruction.split()
     # the model is handed a committed prefix: every chunk after the first has one (0.1 s of
     # latency at 30 Hz covers 3 actions, plus the trigger margin)
-    assert o.prefix_steps[0] == 0 and min(o.prefix_steps[1:]) > 0, o.prefix_steps
+    assert min(o.prefix_steps[1:]) > 0 and max(o.prefix_steps) <= 6, o.prefix_steps
 
 
 @pytest.mark.slow
