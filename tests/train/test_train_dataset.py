@@ -176,3 +176,25 @@ def test_small_preset_draws_its_vlm_weights_at_the_scale_of_its_width():
         assert abs(float(w.detach().std()) - 0.125) < 0.01
     assert XR1Model(type(small_config()).from_dict(small_config().to_dict())).model.config \
         .text_config.initializer_range == 0.125
+
+
+def test_all_targets_records_each_scene_once_per_cube(tmp_path):
+    """--all-targets: one scene, both cubes named in turn; only the instruction differs."""
+    from conftest import SIM_SMALL
+
+    from sim_bridge.config import load_config
+    from xr1_policy_node.data.record import DemoOptions, record_demos
+
+    results = record_demos(load_config(SIM_SMALL), [7], tmp_path, DemoOptions(max_frames=3),
+                           progress=False, all_targets=True)
+    assert sorted(r.target for r in results) == ["green", "red"]
+    eps = {r.target: _read(tmp_path / f"demo_000007_{r.target}") for r in results}
+    for colour, ep in eps.items():
+        assert ep.instruction == f"put the {colour} cube in the bin"
+    for cam in ("ego", "left_wrist", "right_wrist"):  # the same scene at the first frame
+        diff = np.abs(eps["red"].images[cam][0].astype(int) - eps["green"].images[cam][0])
+        assert diff.max() <= 2 and (diff > 0).mean() < 1e-3, cam  # (a few pixels' rounding)
+    assert not np.array_equal(eps["red"].actions[0], eps["green"].actions[0])  # other cube, other plan
+    again = record_demos(load_config(SIM_SMALL), [7], tmp_path, DemoOptions(max_frames=3),
+                         progress=False, all_targets=True)
+    assert again == []  # resumable: bags that exist are kept

@@ -30,6 +30,9 @@ def main(argv: list[str] | None = None) -> int:
     rec.add_argument("--max-frames", type=int, default=0,
                      help="stop each episode after this many camera frames (0: the whole "
                           "episode); e.g. 1 for first frames only, to probe the cube choice")
+    rec.add_argument("--all-targets", action="store_true",
+                     help="record every scene once per cube (demo_<seed>_<colour>), so the "
+                          "instruction alone decides which")
     rec.add_argument("--workers", type=int, default=1,
                      help="recording processes, each on its own ROS_DOMAIN_ID (one per core)")
     ins = sub.add_parser("inspect", help="read bags as the dataset reader does; report skips")
@@ -45,7 +48,8 @@ def main(argv: list[str] | None = None) -> int:
 
         results = record_demos(load_config(args.sim_config), list(parse_seeds(args.seeds)), args.out,
                                DemoOptions(noise_m=args.noise, expert=args.expert,
-                                           max_frames=args.max_frames))
+                                           max_frames=args.max_frames),
+                               all_targets=args.all_targets)
         ok = sum(r.success for r in results)
         print(f"recorded {len(results)} episodes into {args.out}: {ok} succeeded, "
               f"{sum(r.dropped for r in results)} messages dropped")
@@ -69,7 +73,7 @@ def _record_in_parallel(args) -> int:
     for i, part in enumerate(p for p in parts if p):
         cmd = ["record", "--sim-config", args.sim_config, "--seeds", ",".join(map(str, part)),
                "--out", args.out, "--noise", repr(args.noise), "--expert", args.expert,
-               "--max-frames", str(args.max_frames)]
+               "--max-frames", str(args.max_frames), *(["--all-targets"] if args.all_targets else [])]
         env = dict(os.environ, ROS_DOMAIN_ID=str((base + 1 + i) % 100))
         procs.append(subprocess.Popen([sys.executable, "-m", "xr1_policy_node.data", *cmd], env=env))
     codes = [p.wait() for p in procs]

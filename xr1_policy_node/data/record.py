@@ -318,22 +318,30 @@ def _task_fields(cfg: SimConfig) -> dict[str, float]:
 
 
 def record_demos(cfg: SimConfig, seeds: list[int], out_dir: Path | str,
-                 options: DemoOptions | None = None, progress: bool = True) -> list[DemoResult]:
-    """One bag per seed, `out_dir/demo_<seed>`; existing bags are kept (resumable)."""
+                 options: DemoOptions | None = None, progress: bool = True,
+                 all_targets: bool = False) -> list[DemoResult]:
+    """One bag per seed, `out_dir/demo_<seed>`; existing bags are kept (resumable).
+
+    all_targets: one bag per seed and cube, `demo_<seed>_<colour>`: the same scene with each
+    cube named (the sim's canonical phrasing), so only the instruction tells them apart.
+    """
     from tqdm import tqdm
+
+    from sim_bridge.task import COLORS
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rec = DemoRecorder(cfg, options)
     results = []
+    jobs = [(s, t) for s in seeds for t in (COLORS if all_targets else (None,))]
     try:
-        bar = tqdm(seeds, desc="demos", unit="ep", disable=not progress)
+        bar = tqdm(jobs, desc="demos", unit="ep", disable=not progress)
         ok = 0
-        for seed in bar:
-            path = out_dir / f"demo_{seed:06d}"
+        for seed, target in bar:
+            path = out_dir / (f"demo_{seed:06d}" + (f"_{target}" if target else ""))
             if path.exists():
                 continue
-            r = rec.record(seed, path)
+            r = rec.record(seed, path, target)
             results.append(r)
             ok += r.success
             bar.set_postfix(success=f"{ok}/{len(results)}", wall=f"{r.wall_time:.1f}s")
