@@ -46,13 +46,14 @@ train-small: setup  ## record 240 Markov-expert demos of the two-slot task (2 pr
 	  --batch-size 16 --lr 1e-4 --seed 0 --ckpt-every 500 --val-every 500 --val-episodes 8 \
 	  --early-frames 8 --early-weight 6 --freeze-embeddings --export build/train_small/xr1-small-velocity \
 	  --export-noise-scale 0
-	# stage 4, noise 1: the DiT predicts the clean chunk, with the release's FFT-over-time loss
+	# stage 4, noise 1 and the prefix as served: the DiT predicts the clean chunk, with the
+	# release's FFT-over-time loss; a clean prefix shows the chunk the robot was executing
 	$(PY) -m xr1_policy_node.train --data build/demos_ts --norm-from-init \
 	  --init build/train_small/xr1-small-velocity --out build/train_small/run_ts_sample \
 	  --cache build/train_small/cache_ts --steps 2000 --batch-size 16 --lr 3e-4 --seed 3 \
 	  --ckpt-every 500 --val-every 500 --val-episodes 8 --early-frames 8 --early-weight 6 \
-	  --freeze-embeddings --flow-prediction sample --loss release --export build/xr1-small \
-	  --export-noise-scale 1
+	  --freeze-embeddings --flow-prediction sample --loss release --prefix-source executed \
+	  --prefix-ease 10 --export build/xr1-small --export-noise-scale 1
 
 eval: setup       ## 20 held-out seeds, sim in the loop, with the committed checkpoint -> build/eval
 	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --phrasings all --out build/eval
