@@ -160,9 +160,9 @@ def read_episode(path: Path | str, desc: RobotDescription, codec: ActionCodec,
         raise BadRecording(f"mismatched action layout: chunks of different horizons {sorted(horizons)}")
 
     all_refs = [_reference_q(c.reference, desc.joint_order) for c in chunks]
-    if not all(np.all(np.isfinite(q)) for q in all_refs):
-        bad = next(c for c, q in zip(chunks, all_refs, strict=True) if not np.all(np.isfinite(q)))
-        raise BadRecording(f"NaN: reference state of chunk {bad.chunk_id}")
+    for c, q in zip(chunks, all_refs, strict=True):
+        if not np.all(np.isfinite(q)):
+            raise BadRecording(f"NaN: reference state of chunk {c.chunk_id}")
     ids = np.array([c.chunk_id for c in chunks])
     committed_all = executing_continuations(
         ids - ids.min(), np.array([c.stamp for c in chunks]),

@@ -76,10 +76,14 @@ class NormStats:
         floor handed the model thousands where it had only ever seen 0.
         """
         p = a.shape[-2]
-        std = self.action_std[:p]
-        out = (a - self.action_mean[:p]) / np.maximum(std, _EPS)
-        return np.where(std > _EPS, out, 0.0).astype(np.float32)
+        out = (a - self.action_mean[:p]) / self.action_scale[:p]
+        return np.where(self.action_std[:p] > _EPS, out, 0.0).astype(np.float32)
 
     def denormalise_actions(self, a: np.ndarray) -> np.ndarray:
         p = a.shape[-2]
-        return (a * np.maximum(self.action_std[:p], _EPS) + self.action_mean[:p]).astype(np.float32)
+        return (a * self.action_scale[:p] + self.action_mean[:p]).astype(np.float32)
+
+    @property
+    def action_scale(self) -> np.ndarray:
+        """(H, D) what one normalised action unit is in raw units: the std, floored."""
+        return np.maximum(self.action_std, _EPS)

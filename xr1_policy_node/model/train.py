@@ -63,7 +63,7 @@ class Trainer:
             [p for p in model.parameters() if p.requires_grad], lr=lr, weight_decay=0.0)
         self.gen = torch.Generator(device=model.device).manual_seed(seed)
         self.max_grad_norm = max_grad_norm
-        self._std = torch.from_numpy(np.maximum(norm.action_std, 1e-6)).to(model.device)
+        self._std = torch.from_numpy(norm.action_scale).to(model.device)
 
     def _inputs(self, batch: TrainBatch):
         cfg = self.cfg
