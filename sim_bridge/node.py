@@ -61,8 +61,8 @@ def trajectory_points(msg: JointTrajectory) -> list[TrajectoryPoint]:
 
 
 class SimBridgeNode(Node):
-    def __init__(self, cfg: SimConfig) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, cfg: SimConfig, *, context: rclpy.Context | None = None) -> None:
+        super().__init__(NODE_NAME, context=context)
         # every config field a typed ROS parameter (overridable by --ros-args)
         self.cfg = cfg = declare_params(self, cfg)
         self.sim = SimCore(cfg)
@@ -254,13 +254,18 @@ class SimBridgeNode(Node):
 
     # --- out ---
     def _publish_images(self, snap: Snapshot, images: dict[str, np.ndarray]) -> None:
-        if not self.context.ok():
-            return
-        for key, img in images.items():
-            msg = numpy_to_image(img, "rgb8", stamp=snap.time, frame_id=self._frame_ids[key])
-            self.pub_images[key].publish(msg)
-            if self.robot_state is not None:
-                self.robot_state.publish_camera_info(key, msg.header)
+        try:
+            for key, img in images.items():
+                msg = numpy_to_image(img, "rgb8", stamp=snap.time,
+                                     frame_id=self._frame_ids[key])
+                self.pub_images[key].publish(msg)
+                if self.robot_state is not None:
+                    self.robot_state.publish_camera_info(key, msg.header)
+        except Exception:
+            # Ctrl-C shuts rclpy down before spin() stops this thread: a frame in flight then
+            # fails to publish, which is the end of the run, not an error
+            if self.context.ok():
+                raise
 
     def _publish_chunk(self, chunk, ref, episode_id: int) -> None:  # noqa: ANN001
         from xr1_msgs_py import ActionChunkData, JointArrays, chunk_to_msg
