@@ -9,6 +9,8 @@ trains the whole policy with its own loss (Trainer.train_step) and probes the fl
 zero noise; `--readout classify` trains only the VLM, with a linear head on the last prompt
 token and a cross-entropy loss on the expert's arm: the VLM's part of the problem, without the
 DiT. `--init-std`, `--vlm-width` and `--rope-theta` change the preset for one run.
+Two probes split the VLM's problem (classify only): `--label red-in-left-wrist` asks whether the
+left wrist view shows red pixels, which needs no word; `--blank VIEW ...` shows those views black.
 Figures are printed every `--probe-every` steps (JSON lines), never asserted.
 """
 
@@ -48,7 +50,8 @@ class Bench:
     """One model, its trainer and the data; `train(steps)` yields a probe record every n."""
 
     def __init__(self, cfg, cache: str, unseen: list[str] | None, readout: str, seed: int = 0,
-                 lr: float = 1e-3, batch_size: int = 16, probe_n: int = 200) -> None:
+                 lr: float = 1e-3, batch_size: int = 16, probe_n: int = 200,
+                 label: str = "arm", blank: tuple[str, ...] = ()) -> None:
         import torch
 
         from xr1_policy_node.data.dataset import arrays_from_bags, load_cache, norm_stats
@@ -61,6 +64,12 @@ class Bench:
 
         if readout not in ("flow", "classify"):
             raise ValueError(f"readout must be flow or classify, got {readout!r}")
+        if label not in LABELS or (label != "arm" and readout != "classify"):
+            raise ValueError(f"label must be one of {LABELS} ({LABELS[1]}: classify only), "
+                             f"got {label!r}")
+        if unknown := set(blank) - set(cfg.cameras):
+            raise ValueError(f"unknown views to blank: {sorted(unknown)}; views: {cfg.cameras}")
+        self.label, self.blank = label, tuple(blank)
         torch.set_num_threads(1)
         torch.manual_seed(seed)
         self.cfg, self.readout, self.lr, self.batch_size = cfg, readout, lr, batch_size
@@ -90,11 +99,19 @@ class Bench:
     def _batch(self, d, idx):
         from .loop import sample_batch
 
-        return sample_batch(d, idx)
+        batch = sample_batch(d, idx)
+        for obs in batch.observations:
+            for view in self.blank:
+                obs.images[view] = np.zeros_like(obs.images[view])
+        return batch
 
     def _left(self, d, idx) -> np.ndarray:
+        """The target: the expert's arm is the left one (or, for the vision-only label, the
+        left wrist view shows red)."""
         from .choice_probe import moving_arm
 
+        if self.label == "red-in-left-wrist":
+            return np.array([red_pixels(d.images["left_wrist"][i]) > 0 for i in idx])
         return np.array([moving_arm(d.actions[i], self.ee_pos) == "left" for i in idx])
 
     def _logits(self, d, idx):
@@ -165,6 +182,16 @@ class Bench:
                 yield rec
 
 
+LABELS = ("arm", "red-in-left-wrist")
+
+
+def red_pixels(image: np.ndarray) -> int:
+    """Pixels of an RGB view clearly red (the red cube's; the scene has no other red)."""
+    im = image.astype(np.int16)
+    r, g, b = im[..., 0], im[..., 1], im[..., 2]
+    return int(((r > g + 60) & (r > b + 60)).sum())
+
+
 def _side(cfg) -> tuple[int, int]:
     side = int(round(math.sqrt(cfg.max_pixels)))
     return side, side
@@ -185,9 +212,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--vlm-width", type=int, default=0, help="0: the preset's (64)")
     ap.add_argument("--rope-theta", type=float, default=0.0, help="0: the preset's")
     ap.add_argument("--image-side", type=int, default=0, help="0: the preset's (64)")
+    ap.add_argument("--label", choices=LABELS, default="arm",
+                    help="classify's target: the expert's arm, or red in the left wrist view")
+    ap.add_argument("--blank", nargs="*", default=[], help="views shown black (ablation)")
     a = ap.parse_args(argv)
     cfg = bench_config(a.init_std, a.vlm_width, a.rope_theta, a.image_side)
-    bench = Bench(cfg, a.cache, a.unseen, a.readout, a.seed, a.lr, probe_n=a.probe_n)
+    bench = Bench(cfg, a.cache, a.unseen, a.readout, a.seed, a.lr, probe_n=a.probe_n,
+                  label=a.label, blank=tuple(a.blank))
     for rec in bench.train(a.steps, a.probe_every):
         print(json.dumps(rec), flush=True)
     return 0
