@@ -82,7 +82,13 @@ def test_vision_label_and_blanked_views(first_frame_cache):
     assert bench._left(bench.data, idx).tolist() == [want]
     recs = list(bench.train(steps=1, probe_every=1))
     assert recs[0]["train_first_frames"][1] == 1
+    aux = Bench(bench_config(), cache, None, "classify", batch_size=2, aux="red-in-left-wrist")
+    head = aux.aux_head.weight.detach().clone()
+    rec = next(aux.train(steps=1, probe_every=1))
+    assert rec["aux_ce"] > 0 and not (aux.aux_head.weight == head).all()  # the aux head trains
     with pytest.raises(ValueError, match="classify only"):
         Bench(bench_config(), cache, None, "flow", label="red-in-left-wrist")
+    with pytest.raises(ValueError, match="classify only"):
+        Bench(bench_config(), cache, None, "flow", aux="red-in-left-wrist")
     with pytest.raises(ValueError, match="unknown views"):
         Bench(bench_config(), cache, None, "classify", blank=("top",))

@@ -11,6 +11,7 @@ token and a cross-entropy loss on the expert's arm: the VLM's part of the proble
 DiT. `--init-std`, `--vlm-width` and `--rope-theta` change the preset for one run.
 Two probes split the VLM's problem (classify only): `--label red-in-left-wrist` asks whether the
 left wrist view shows red pixels, which needs no word; `--blank VIEW ...` shows those views black.
+`--aux red-in-left-wrist` trains a second head on that word-free target alongside the arm.
 Figures are printed every `--probe-every` steps (JSON lines), never asserted.
 """
 
@@ -51,7 +52,7 @@ class Bench:
 
     def __init__(self, cfg, cache: str, unseen: list[str] | None, readout: str, seed: int = 0,
                  lr: float = 1e-3, batch_size: int = 16, probe_n: int = 200,
-                 label: str = "arm", blank: tuple[str, ...] = ()) -> None:
+                 label: str = "arm", blank: tuple[str, ...] = (), aux: str = "") -> None:
         import torch
 
         from xr1_policy_node.data.dataset import arrays_from_bags, load_cache, norm_stats
@@ -67,9 +68,11 @@ class Bench:
         if label not in LABELS or (label != "arm" and readout != "classify"):
             raise ValueError(f"label must be one of {LABELS} ({LABELS[1]}: classify only), "
                              f"got {label!r}")
+        if aux not in ("", *LABELS[1:]) or (aux and readout != "classify"):
+            raise ValueError(f"aux must be one of {LABELS[1:]} (classify only), got {aux!r}")
         if unknown := set(blank) - set(cfg.cameras):
             raise ValueError(f"unknown views to blank: {sorted(unknown)}; views: {cfg.cameras}")
-        self.label, self.blank = label, tuple(blank)
+        self.label, self.blank, self.aux = label, tuple(blank), aux
         torch.set_num_threads(1)
         torch.manual_seed(seed)
         self.cfg, self.readout, self.lr, self.batch_size = cfg, readout, lr, batch_size
@@ -91,7 +94,9 @@ class Bench:
         if readout == "classify":
             width = cfg.vlm["text_config"]["hidden_size"]
             self.head = torch.nn.Linear(width, 2)
-            self.params = [*self.model.model.parameters(), *self.head.parameters()]
+            self.aux_head = torch.nn.Linear(width, 2)  # trained only with --aux
+            self.params = [*self.model.model.parameters(), *self.head.parameters(),
+                           *self.aux_head.parameters()]
             self.opt = torch.optim.AdamW(self.params, lr=lr, weight_decay=0.0)
         self.rng = np.random.default_rng(seed)
 
@@ -105,16 +110,16 @@ class Bench:
                 obs.images[view] = np.zeros_like(obs.images[view])
         return batch
 
-    def _left(self, d, idx) -> np.ndarray:
+    def _left(self, d, idx, label: str = "") -> np.ndarray:
         """The target: the expert's arm is the left one (or, for the vision-only label, the
         left wrist view shows red)."""
         from .choice_probe import moving_arm
 
-        if self.label == "red-in-left-wrist":
+        if (label or self.label) == "red-in-left-wrist":
             return np.array([red_pixels(d.images["left_wrist"][i]) > 0 for i in idx])
         return np.array([moving_arm(d.actions[i], self.ee_pos) == "left" for i in idx])
 
-    def _logits(self, d, idx):
+    def _hidden(self, d, idx):
         inputs, _, _, _ = self.trainer._inputs(self._batch(d, idx))
         vlm = self.model.model
         pos, _ = vlm.get_rope_index(inputs.input_ids, inputs.mm_token_type_ids,
@@ -122,7 +127,10 @@ class Bench:
         out = vlm(input_ids=inputs.input_ids, attention_mask=inputs.attention_mask,
                   position_ids=pos, pixel_values=inputs.pixel_values,
                   image_grid_thw=inputs.image_grid_thw)
-        return self.head(out.last_hidden_state[:, -1])  # left padding: the last token is real
+        return out.last_hidden_state[:, -1]  # left padding: the last token is real
+
+    def _logits(self, d, idx):
+        return self.head(self._hidden(d, idx))
 
     # --- train and probe ------------------------------------------------------------------
     def step(self, step: int, steps: int, warmup: int = 100) -> dict:
@@ -137,13 +145,21 @@ class Bench:
             return self.trainer.train_step(self._batch(self.data, idx))
         for g in self.opt.param_groups:
             g["lr"] = lr
+        ce = torch.nn.functional.cross_entropy
         y = torch.from_numpy(self._left(self.data, idx).astype(np.int64))
-        loss = torch.nn.functional.cross_entropy(self._logits(self.data, idx), y)
+        hidden = self._hidden(self.data, idx)
+        loss = ce(self.head(hidden), y)
+        out = {"ce": float(loss.detach())}
+        if self.aux:
+            y_aux = torch.from_numpy(self._left(self.data, idx, self.aux).astype(np.int64))
+            aux = ce(self.aux_head(hidden), y_aux)
+            out["aux_ce"] = float(aux.detach())
+            loss = loss + aux
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(self.params, 1.0)
         self.opt.step()
-        return {"ce": float(loss.detach())}
+        return out
 
     def probe(self, d) -> tuple[int, int]:
         """(first frames whose arm agrees with the expert's, first frames probed)."""
@@ -215,10 +231,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--label", choices=LABELS, default="arm",
                     help="classify's target: the expert's arm, or red in the left wrist view")
     ap.add_argument("--blank", nargs="*", default=[], help="views shown black (ablation)")
+    ap.add_argument("--aux", choices=LABELS[1:], default="",
+                    help="classify: a second head on this word-free target, trained alongside")
     a = ap.parse_args(argv)
     cfg = bench_config(a.init_std, a.vlm_width, a.rope_theta, a.image_side)
     bench = Bench(cfg, a.cache, a.unseen, a.readout, a.seed, a.lr, probe_n=a.probe_n,
-                  label=a.label, blank=tuple(a.blank))
+                  label=a.label, blank=tuple(a.blank), aux=a.aux)
     for rec in bench.train(a.steps, a.probe_every):
         print(json.dumps(rec), flush=True)
     return 0
