@@ -158,6 +158,9 @@ class XR1Config:
     # digit; a sample needs none of it, so noise 1 then draws next to the same chunk
     flow_prediction: str = "velocity"
     ntp_weight: float = 0.1  # lambda of L_NTP
+    # training: weight of the next-token loss on questions about the sample's own views
+    # (TrainBatch.questions, data/view_questions.py), a second VLM pass; 0: off
+    view_qa_weight: float = 0.0
     # "paper": L_flow + L_regression + ntp_weight L_NTP (eq. 1); "release": the released
     # trainer's 0.5 weighted MSE + fft_weight FFT loss + 0.5 WTA + 0.5 score (model/train.py)
     loss: str = "paper"
@@ -184,8 +187,10 @@ class XR1Config:
             raise ConfigError(f"prompt_length must be >= 0, got {self.prompt_length}")
         if self.loss not in ("paper", "release"):
             raise ConfigError(f"loss {self.loss!r} not in ['paper', 'release']")
-        if not (math.isfinite(self.fft_weight) and self.fft_weight >= 0):
-            raise ConfigError(f"fft_weight must be finite and >= 0, got {self.fft_weight}")
+        for name in ("fft_weight", "view_qa_weight"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"{name} must be finite and >= 0, got {v}")
         if self.state_norm not in ("quantile", "release"):
             raise ConfigError(f"state_norm {self.state_norm!r} not in ['quantile', 'release']")
         if self.dtype not in DTYPES:

@@ -133,16 +133,20 @@ class Preprocessor:
         return (h // self.factor) * (w // self.factor)
 
     # --- building inputs ---------------------------------------------------------------------
-    def render(self, images: Mapping[str, np.ndarray], instruction: str) -> str:
-        """The chat-template text, each image already expanded to its placeholder tokens."""
+    def _views_text(self, images: Mapping[str, np.ndarray]) -> str:
+        """The user turn's opening: every view, expanded to its placeholder tokens."""
         parts = ["<|im_start|>user\nThe following observations are captured from multiple views."]
         for cam in self.cfg.cameras:
             h, w = images[cam].shape[:2]
             pads = SPECIAL["image_pad"] * self.image_tokens(h, w)
             parts.append(f"\n# {VIEW_TITLES[cam]}\n{SPECIAL['vision_start']}{pads}{SPECIAL['vision_end']}")
-        parts.append(f"\nGenerate robot actions for the task:\n{instruction} /no_cot<|im_end|>\n"
-                     "<|im_start|>assistant\n<cot></cot><|im_end|>\n")
         return "".join(parts)
+
+    def render(self, images: Mapping[str, np.ndarray], instruction: str) -> str:
+        """The chat-template text, each image already expanded to its placeholder tokens."""
+        return (self._views_text(images)
+                + f"\nGenerate robot actions for the task:\n{instruction} /no_cot<|im_end|>\n"
+                "<|im_start|>assistant\n<cot></cot><|im_end|>\n")
 
     def sample(self, images: Mapping[str, np.ndarray], instruction: str) -> tuple[list[int], list[np.ndarray]]:
         """Token ids (with image placeholders) and the ordered views of one sample.
@@ -160,6 +164,30 @@ class Preprocessor:
             ids, v = self.sample(images, instruction)
             seqs.append(ids)
             views += v
+        return self._pack(seqs, views)
+
+    def question_batch(self, samples: Sequence[tuple[Mapping[str, np.ndarray], str, str]]
+                       ) -> tuple[PrefixInputs, torch.Tensor]:
+        """Vision-language co-training: (images, question, answer) triples -> the inputs and
+        labels (B, L) that are the answer's tokens and its <|im_end|>, -100 elsewhere. The
+        user turn shows the views as the action prompt does, then the question."""
+        seqs, views, answer_lens = [], [], []
+        for images, question, answer in samples:
+            if not question.strip() or not answer.strip():
+                raise ValueError("a question and its answer must not be empty")
+            prompt = self._views_text(images) + f"\n{question}<|im_end|>\n<|im_start|>assistant\n"
+            reply = self._text(answer) + [self.ids["im_end"]]
+            seqs.append(self._text(prompt) + reply)
+            answer_lens.append(len(reply))
+            views += [images[cam] for cam in self.cfg.cameras]
+        inputs = self._pack(seqs, views, fixed_length=False)  # training only: no static shapes
+        labels = torch.full_like(inputs.input_ids, -100)
+        for i, n in enumerate(answer_lens):  # left padded: the answer ends each row
+            labels[i, -n:] = inputs.input_ids[i, -n:]
+        return inputs, labels
+
+    def _pack(self, seqs: list[list[int]], views: list[np.ndarray], fixed_length: bool = True
+              ) -> PrefixInputs:
         pix = self.images(images=views, return_tensors="pt")
         grid = pix["image_grid_thw"]
         tokens_per_view = (grid.prod(-1) // (self.merge**2)).tolist()
@@ -168,8 +196,9 @@ class Preprocessor:
             raise RuntimeError(f"image token count {expected} != processor's {sum(tokens_per_view)}")
         # A fixed prompt length (cfg.prompt_length) keeps every shape static, so a compiled
         # DiT step or a CUDA graph is built once; longer prompts are refused, not cut.
-        length = max(max(len(s) for s in seqs), self.cfg.prompt_length)
-        if self.cfg.prompt_length and length > self.cfg.prompt_length:
+        fixed = self.cfg.prompt_length if fixed_length else 0
+        length = max(max(len(s) for s in seqs), fixed)
+        if fixed and length > fixed:
             raise ValueError(f"prompt of {length} tokens exceeds prompt_length {self.cfg.prompt_length}")
         pad = self.ids["pad"]
         input_ids = torch.full((len(seqs), length), pad, dtype=torch.long)

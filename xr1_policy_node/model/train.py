@@ -49,6 +49,9 @@ class TrainBatch:
     # executing (data/committed.py), NaN rows where none was; shown as the clean prefix when
     # XR1Config.prefix_source is "executed"
     committed: np.ndarray | None = None
+    # (question, answer) about each observation's own views (data/view_questions.py), trained
+    # with the next-token loss when XR1Config.view_qa_weight > 0
+    questions: Sequence[tuple[str, str]] | None = None
 
 
 class Trainer:
@@ -190,6 +193,10 @@ class Trainer:
             out.update(wta=ch.wta, score=ch.score)
             w = 0.5 if cfg.loss == "release" else 1.0
             total = total + w * (ch.wta + ch.score)
+        if cfg.view_qa_weight > 0 and batch.questions is not None:
+            l_qa = self._view_qa(batch)
+            out["view_qa"] = l_qa
+            total = total + cfg.view_qa_weight * l_qa
         if batch.ntp is not None:
             l_ntp = self._ntp(batch.ntp)
             out["ntp"] = l_ntp
@@ -219,6 +226,27 @@ class Trainer:
         mask = None if ntp.attention_mask is None else ntp.attention_mask.to(dev)
         hidden = self.model.model(input_ids=ntp.input_ids.to(dev), attention_mask=mask).last_hidden_state
         return ntp_loss(self.model.lm_head(hidden), ntp.labels.to(dev))
+
+    def _view_qa(self, batch: TrainBatch) -> torch.Tensor:
+        """Next-token loss on the answers to questions about each sample's views."""
+        if len(batch.questions) != len(batch.observations):
+            raise ValueError(f"{len(batch.observations)} observations but "
+                             f"{len(batch.questions)} questions")
+        samples = [(check_observation(obs, self.cfg)[0], q, a)
+                   for obs, (q, a) in zip(batch.observations, batch.questions, strict=True)]
+        inputs, labels = self.pre.question_batch(samples)
+        dev = self.model.device
+        inputs, labels = inputs.to(dev, self.model.dtype), labels.to(dev)
+        vlm = self.model.model
+        pos, _ = vlm.get_rope_index(inputs.input_ids, inputs.mm_token_type_ids,
+                                    inputs.image_grid_thw, attention_mask=inputs.attention_mask)
+        hidden = vlm(input_ids=inputs.input_ids, attention_mask=inputs.attention_mask,
+                     position_ids=pos, pixel_values=inputs.pixel_values,
+                     image_grid_thw=inputs.image_grid_thw).last_hidden_state
+        # logits only where a token is predicted: the vocabulary is 150k wide
+        want = labels[:, 1:] != -100
+        logits = self.model.lm_head(hidden[:, :-1][want])
+        return torch.nn.functional.cross_entropy(logits.float(), labels[:, 1:][want])
 
     def train_step(self, batch: TrainBatch) -> dict[str, float]:
         """One optimiser step; returns the loss terms as floats."""

@@ -141,6 +141,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--flow-prediction", choices=("velocity", "sample"), default=None,
                    help="what the DiT predicts: the velocity (the release) or the clean chunk "
                         "(XR1Config.flow_prediction; default: the init checkpoint's)")
+    p.add_argument("--view-qa", type=float, default=None, metavar="WEIGHT",
+                   help="co-train the VLM to answer which cube each wrist camera sees, next-token "
+                        "loss at WEIGHT (XR1Config.view_qa_weight; default: the init "
+                        "checkpoint's; 0 off)")
     p.add_argument("--loss", choices=("paper", "release"), default=None,
                    help="the paper's flow MSE or the release's weighted MSE + FFT-over-time terms "
                         "(XR1Config.loss; default: the init checkpoint's)")
@@ -171,6 +175,7 @@ def main(argv: list[str] | None = None) -> int:
                                    ("flow_prediction", args.flow_prediction),
                                    ("prefix_source", args.prefix_source),
                                    ("prefix_ease_steps", args.prefix_ease),
+                                   ("view_qa_weight", args.view_qa),
                                    ("loss", args.loss)) if v is not None}
     if overrides:
         init = _with_config(init, out / "init_overrides", **overrides)

@@ -11,7 +11,8 @@ token and a cross-entropy loss on the expert's arm: the VLM's part of the proble
 DiT. `--init-std`, `--vlm-width` and `--rope-theta` change the preset for one run.
 Two probes split the VLM's problem (classify only): `--label red-in-left-wrist` asks whether the
 left wrist view shows red pixels, which needs no word; `--blank VIEW ...` shows those views black.
-`--aux red-in-left-wrist` trains a second head on that word-free target alongside the arm.
+`--aux red-in-left-wrist` trains a second head on that word-free target alongside the arm;
+`--view-qa W` (flow) co-trains the policy's VLM on questions about its wrist views instead.
 Figures are printed every `--probe-every` steps (JSON lines), never asserted.
 """
 
@@ -27,7 +28,7 @@ import numpy as np
 
 
 def bench_config(init_std: float = 0.0, vlm_width: int = 0, rope_theta: float = 0.0,
-                 image_side: int = 0):
+                 image_side: int = 0, view_qa: float = 0.0):
     """The xr1-small config with this run's changes (0: the preset's value)."""
     from .preset import IMAGE_SIDE, small_config
 
@@ -44,7 +45,8 @@ def bench_config(init_std: float = 0.0, vlm_width: int = 0, rope_theta: float = 
         text["initializer_range"] = vision["initializer_range"] = init_std
     if rope_theta:
         text["rope_parameters"] = dict(text["rope_parameters"], rope_theta=rope_theta)
-    return cfg.replace(vlm={**cfg.vlm, "text_config": text, "vision_config": vision}, dit=dit)
+    return cfg.replace(vlm={**cfg.vlm, "text_config": text, "vision_config": vision}, dit=dit,
+                       view_qa_weight=view_qa or cfg.view_qa_weight)
 
 
 class Bench:
@@ -104,7 +106,8 @@ class Bench:
     def _batch(self, d, idx):
         from .loop import sample_batch
 
-        batch = sample_batch(d, idx)
+        qa = self.rng if self.cfg.view_qa_weight > 0 and d is self.data else None
+        batch = sample_batch(d, idx, qa)
         for obs in batch.observations:
             for view in self.blank:
                 obs.images[view] = np.zeros_like(obs.images[view])
@@ -231,10 +234,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--label", choices=LABELS, default="arm",
                     help="classify's target: the expert's arm, or red in the left wrist view")
     ap.add_argument("--blank", nargs="*", default=[], help="views shown black (ablation)")
+    ap.add_argument("--view-qa", type=float, default=0.0, metavar="WEIGHT",
+                    help="flow: co-train on questions about the wrist views at this weight")
     ap.add_argument("--aux", choices=LABELS[1:], default="",
                     help="classify: a second head on this word-free target, trained alongside")
     a = ap.parse_args(argv)
-    cfg = bench_config(a.init_std, a.vlm_width, a.rope_theta, a.image_side)
+    cfg = bench_config(a.init_std, a.vlm_width, a.rope_theta, a.image_side, a.view_qa)
     bench = Bench(cfg, a.cache, a.unseen, a.readout, a.seed, a.lr, probe_n=a.probe_n,
                   label=a.label, blank=tuple(a.blank), aux=a.aux)
     for rec in bench.train(a.steps, a.probe_every):

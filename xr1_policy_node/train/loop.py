@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from xr1_policy_node.data.dataset import SampleArrays
+from xr1_policy_node.data.view_questions import view_questions
 from xr1_policy_node.model.checkpoint import load_checkpoint, save_checkpoint
 from xr1_policy_node.model.norm import NormStats
 from xr1_policy_node.model.observation import Observation
@@ -75,14 +76,17 @@ def draw_probabilities(episode: np.ndarray, early_frames: int, weight: float) ->
     return w / w.sum()
 
 
-def sample_batch(d: SampleArrays, idx: np.ndarray) -> TrainBatch:
+def sample_batch(d: SampleArrays, idx: np.ndarray, questions: np.random.Generator | None = None
+                 ) -> TrainBatch:
     """The TrainBatch of samples `idx` of a dataset (views, state, instruction, actions, mask,
-    executing chunks)."""
+    executing chunks; with a generator, a question about a wrist view of each)."""
     obs = [Observation({cam: np.asarray(d.images[cam][i]) for cam in d.images}, d.states[i])
            for i in idx]
+    qa = None if questions is None else view_questions([o.images for o in obs], questions)
     return TrainBatch(obs, [d.instructions[d.episode[i]] for i in idx], d.actions[idx],
                       np.repeat(d.action_mask[None], len(idx), 0),
-                      committed=None if d.committed is None else np.asarray(d.committed[idx]))
+                      committed=None if d.committed is None else np.asarray(d.committed[idx]),
+                      questions=qa)
 
 
 class FineTuner:
@@ -123,7 +127,8 @@ class FineTuner:
 
     # --- batches -------------------------------------------------------------------------
     def batch(self, idx: np.ndarray) -> TrainBatch:
-        return sample_batch(self.data, idx)
+        qa = self.sampler if self.model.cfg.view_qa_weight > 0 else None
+        return sample_batch(self.data, idx, qa)
 
     # --- checkpoints ---------------------------------------------------------------------
     def save(self, name: str = "last") -> Path:
@@ -169,7 +174,7 @@ class FineTuner:
         with torch.inference_mode():
             for start in range(0, idx.size, 32):
                 part = idx[start:start + 32]
-                b = self.batch(part)
+                b = sample_batch(self.data, part)  # no questions: they draw from the sampler
                 inputs, state, acts, _ = self.trainer._inputs(b)
                 noise = torch.randn((len(part), cfg.chunk_size, cfg.action_dim), generator=gen)
                 pred, _ = model.sample(inputs, state, noise)
