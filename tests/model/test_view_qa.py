@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
 from xr1_policy_node.model import NormStats
 from xr1_policy_node.model.config import ConfigError
@@ -59,3 +60,24 @@ def test_view_qa_weight_must_be_finite_and_not_negative(cfg):
         with pytest.raises(ConfigError, match="view_qa_weight"):
             cfg.replace(view_qa_weight=bad)
     assert cfg.view_qa_weight == 0.0  # off unless asked for: the release has no such term
+
+
+def test_a_closed_answer_set_scores_among_its_own_tokens(pre, cfg):
+    from xr1_policy_node.data.view_questions import ANSWERS
+
+    qa_cfg = cfg.replace(view_qa_weight=1.0)
+    model = make_model(qa_cfg, seed=0)
+    norm = NormStats.identity(qa_cfg.state_dim, qa_cfg.chunk_size, qa_cfg.action_dim)
+    trainer = Trainer(model, pre, norm, seed=0)
+    obs = [make_obs(qa_cfg, seed=k, size=(64, 64)) for k in range(2)]
+    acts = np.zeros((2, qa_cfg.chunk_size, qa_cfg.action_dim), np.float32)
+    qa = [("Which cube does the left wrist camera see?", "the red cube"),
+          ("Which cube does the right wrist camera see?", "no cube")]
+    batch = TrainBatch(obs, ["pick up the cube"] * 2, acts, questions=qa)
+    with torch.no_grad():
+        whole = trainer._view_qa(batch).item()
+        batch.answer_choices = ANSWERS
+        closed = trainer._view_qa(batch).item()
+    vocab = trainer._answer_vocab(ANSWERS)
+    # untrained: about ln of the choices' token count, against ln(151936) = 11.9
+    assert closed < math.log(len(vocab)) + 1.5 < whole

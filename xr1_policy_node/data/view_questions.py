@@ -49,6 +49,10 @@ def answer(colours: Sequence[str]) -> str:
     return "the " + " and the ".join(colours) + (" cube" if len(colours) == 1 else " cubes")
 
 
+# every answer there is: the loss scores an answer's tokens against these only
+ANSWERS = tuple(answer(c) for c in ([], ["red"], ["green"], ["red", "green"]))
+
+
 def view_question(images: Mapping[str, np.ndarray], view: str) -> tuple[str, str]:
     """(question, answer) about one wrist view of an observation."""
     if view not in QUESTIONS:

@@ -52,6 +52,10 @@ class TrainBatch:
     # (question, answer) about each observation's own views (data/view_questions.py), trained
     # with the next-token loss when XR1Config.view_qa_weight > 0
     questions: Sequence[tuple[str, str]] | None = None
+    # the closed set of answers those questions have: the loss then scores each answer token
+    # against these answers' tokens only. A 64-wide model with a frozen 150k-token embedding
+    # cannot be confident over the whole vocabulary, so the loss stayed near 4 nats there
+    answer_choices: Sequence[str] | None = None
 
 
 class Trainer:
@@ -245,8 +249,21 @@ class Trainer:
                      image_grid_thw=inputs.image_grid_thw).last_hidden_state
         # logits only where a token is predicted: the vocabulary is 150k wide
         want = labels[:, 1:] != -100
-        logits = self.model.lm_head(hidden[:, :-1][want])
-        return torch.nn.functional.cross_entropy(logits.float(), labels[:, 1:][want])
+        h, target = hidden[:, :-1][want], labels[:, 1:][want]
+        if batch.answer_choices:
+            vocab = torch.tensor(sorted(self._answer_vocab(batch.answer_choices)
+                                        | set(target.tolist())), device=dev)
+            logits = h @ self.model.lm_head.weight[vocab].T
+            target = torch.searchsorted(vocab, target)
+        else:
+            logits = self.model.lm_head(h)
+        return torch.nn.functional.cross_entropy(logits.float(), target)
+
+    def _answer_vocab(self, choices: Sequence[str]) -> set[int]:
+        ids = {self.pre.ids["im_end"]}
+        for c in choices:
+            ids.update(self.pre.tok(c, add_special_tokens=False)["input_ids"])
+        return ids
 
     def train_step(self, batch: TrainBatch) -> dict[str, float]:
         """One optimiser step; returns the loss terms as floats."""

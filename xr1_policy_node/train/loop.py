@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from xr1_policy_node.data.dataset import SampleArrays
-from xr1_policy_node.data.view_questions import view_questions
+from xr1_policy_node.data.view_questions import ANSWERS, view_questions
 from xr1_policy_node.model.checkpoint import load_checkpoint, save_checkpoint
 from xr1_policy_node.model.norm import NormStats
 from xr1_policy_node.model.observation import Observation
@@ -83,10 +83,11 @@ def sample_batch(d: SampleArrays, idx: np.ndarray, questions: np.random.Generato
     obs = [Observation({cam: np.asarray(d.images[cam][i]) for cam in d.images}, d.states[i])
            for i in idx]
     qa = None if questions is None else view_questions([o.images for o in obs], questions)
+    choices = None if qa is None else ANSWERS
     return TrainBatch(obs, [d.instructions[d.episode[i]] for i in idx], d.actions[idx],
                       np.repeat(d.action_mask[None], len(idx), 0),
                       committed=None if d.committed is None else np.asarray(d.committed[idx]),
-                      questions=qa)
+                      questions=qa, answer_choices=choices)
 
 
 class FineTuner:
