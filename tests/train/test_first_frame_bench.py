@@ -54,22 +54,23 @@ def test_bad_readout_and_a_cache_of_another_size_are_refused(first_frame_cache):
         Bench(bench_config(image_side=128), cache, None, "flow")
 
 
-def test_red_pixels_counts_only_clearly_red_ones():
+def test_the_vision_label_counts_only_clearly_red_pixels():
     import numpy as np
 
-    from xr1_policy_node.train.first_frame_bench import red_pixels
+    from xr1_policy_node.data.view_questions import colour_pixels
 
     im = np.full((8, 8, 3), (230, 180, 140), np.uint8)  # the table's tan
-    assert red_pixels(im) == 0
+    assert colour_pixels(im, "red") == 0
     im[2:4, 5:7] = (220, 40, 40)
     im[0, 0] = (40, 220, 40)  # green is not red
-    assert red_pixels(im) == 4
+    assert colour_pixels(im, "red") == 4
 
 
 def test_vision_label_and_blanked_views(first_frame_cache):
     import numpy as np
 
-    from xr1_policy_node.train.first_frame_bench import Bench, bench_config, red_pixels
+    from xr1_policy_node.data.view_questions import colour_pixels
+    from xr1_policy_node.train.first_frame_bench import Bench, bench_config
 
     cache, _, _ = first_frame_cache
     bench = Bench(bench_config(), cache, None, "classify", batch_size=2,
@@ -78,7 +79,7 @@ def test_vision_label_and_blanked_views(first_frame_cache):
     batch = bench._batch(bench.data, idx)
     assert not batch.observations[0].images["ego"].any()
     assert batch.observations[0].images["left_wrist"].any()  # the others are untouched
-    want = red_pixels(bench.data.images["left_wrist"][0]) > 0
+    want = colour_pixels(bench.data.images["left_wrist"][0], "red") > 0
     assert bench._left(bench.data, idx).tolist() == [want]
     recs = list(bench.train(steps=1, probe_every=1))
     assert recs[0]["train_first_frames"][1] == 1

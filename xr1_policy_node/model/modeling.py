@@ -83,6 +83,16 @@ class XR1Model(nn.Module):
         return self.lm_head.weight.device
 
     # --- the VLM prefix ----------------------------------------------------------------------
+    def vlm_hidden_states(self, inputs: PrefixInputs) -> torch.Tensor:
+        """(B, L, W) the VLM's last hidden states over a prompt with its images, no cache:
+        for losses and probes read off the VLM itself (encode_prefix serves the DiT)."""
+        pos, _ = self.model.get_rope_index(inputs.input_ids, inputs.mm_token_type_ids,
+                                           inputs.image_grid_thw,
+                                           attention_mask=inputs.attention_mask)
+        return self.model(input_ids=inputs.input_ids, attention_mask=inputs.attention_mask,
+                          position_ids=pos, pixel_values=inputs.pixel_values,
+                          image_grid_thw=inputs.image_grid_thw).last_hidden_state
+
     def encode_prefix(self, inputs: PrefixInputs, state: torch.Tensor) -> Prefix:
         """One VLM pass; state: (B, S) normalised."""
         ids = inputs.input_ids

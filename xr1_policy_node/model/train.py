@@ -71,6 +71,7 @@ class Trainer:
         self.gen = torch.Generator(device=model.device).manual_seed(seed)
         self.max_grad_norm = max_grad_norm
         self._std = torch.from_numpy(norm.action_scale).to(model.device)
+        self._answer_vocabs: dict[tuple[str, ...], set[int]] = {}
 
     def _inputs(self, batch: TrainBatch):
         cfg = self.cfg
@@ -241,12 +242,7 @@ class Trainer:
         inputs, labels = self.pre.question_batch(samples)
         dev = self.model.device
         inputs, labels = inputs.to(dev, self.model.dtype), labels.to(dev)
-        vlm = self.model.model
-        pos, _ = vlm.get_rope_index(inputs.input_ids, inputs.mm_token_type_ids,
-                                    inputs.image_grid_thw, attention_mask=inputs.attention_mask)
-        hidden = vlm(input_ids=inputs.input_ids, attention_mask=inputs.attention_mask,
-                     position_ids=pos, pixel_values=inputs.pixel_values,
-                     image_grid_thw=inputs.image_grid_thw).last_hidden_state
+        hidden = self.model.vlm_hidden_states(inputs)
         # logits only where a token is predicted: the vocabulary is 150k wide
         want = labels[:, 1:] != -100
         h, target = hidden[:, :-1][want], labels[:, 1:][want]
@@ -260,10 +256,14 @@ class Trainer:
         return torch.nn.functional.cross_entropy(logits.float(), target)
 
     def _answer_vocab(self, choices: Sequence[str]) -> set[int]:
-        ids = {self.pre.ids["im_end"]}
-        for c in choices:
-            ids.update(self.pre.tok(c, add_special_tokens=False)["input_ids"])
-        return ids
+        """The token ids of a closed answer set (and <|im_end|>), tokenised once per set."""
+        key = tuple(choices)
+        if key not in self._answer_vocabs:
+            ids = {self.pre.ids["im_end"]}
+            for c in key:
+                ids.update(self.pre.tok(c, add_special_tokens=False)["input_ids"])
+            self._answer_vocabs[key] = ids
+        return self._answer_vocabs[key]
 
     def train_step(self, batch: TrainBatch) -> dict[str, float]:
         """One optimiser step; returns the loss terms as floats."""

@@ -116,21 +116,18 @@ class Bench:
     def _left(self, d, idx, label: str = "") -> np.ndarray:
         """The target: the expert's arm is the left one (or, for the vision-only label, the
         left wrist view shows red)."""
+        from xr1_policy_node.data.view_questions import colour_pixels
+
         from .choice_probe import moving_arm
 
         if (label or self.label) == "red-in-left-wrist":
-            return np.array([red_pixels(d.images["left_wrist"][i]) > 0 for i in idx])
+            return np.array([colour_pixels(d.images["left_wrist"][i], "red") > 0 for i in idx])
         return np.array([moving_arm(d.actions[i], self.ee_pos) == "left" for i in idx])
 
     def _hidden(self, d, idx):
         inputs, _, _, _ = self.trainer._inputs(self._batch(d, idx))
-        vlm = self.model.model
-        pos, _ = vlm.get_rope_index(inputs.input_ids, inputs.mm_token_type_ids,
-                                    inputs.image_grid_thw, attention_mask=inputs.attention_mask)
-        out = vlm(input_ids=inputs.input_ids, attention_mask=inputs.attention_mask,
-                  position_ids=pos, pixel_values=inputs.pixel_values,
-                  image_grid_thw=inputs.image_grid_thw)
-        return out.last_hidden_state[:, -1]  # left padding: the last token is real
+        # left padding: the last token is real
+        return self.model.vlm_hidden_states(inputs)[:, -1]
 
     def _logits(self, d, idx):
         return self.head(self._hidden(d, idx))
@@ -202,13 +199,6 @@ class Bench:
 
 
 LABELS = ("arm", "red-in-left-wrist")
-
-
-def red_pixels(image: np.ndarray) -> int:
-    """Pixels of an RGB view clearly red (the red cube's; the scene has no other red)."""
-    im = image.astype(np.int16)
-    r, g, b = im[..., 0], im[..., 1], im[..., 2]
-    return int(((r > g + 60) & (r > b + 60)).sum())
 
 
 def _side(cfg) -> tuple[int, int]:
