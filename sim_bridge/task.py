@@ -74,11 +74,15 @@ class Milestones:
     placed: bool = False  # success: inside the bin, released, at rest
     success: bool = False  # the detector's current (not latched) verdict
     first_success_time: float = field(default=math.nan)
+    # m, the nearest either EE came to the target cube so far: how far a failed reach fell short
+    closest_reach: float = field(default=math.inf)
 
     def to_json(self) -> str:
         d = asdict(self)
         if math.isnan(d["first_success_time"]):
             d["first_success_time"] = None
+        if math.isinf(d["closest_reach"]):
+            d["closest_reach"] = None
         return json.dumps(d, sort_keys=True)
 
 
@@ -231,7 +235,9 @@ class PickPlaceTask:
         pos, _ = self.cube_pose(data, color)
         for side in ("left", "right"):
             ee = data.site_xpos[self._ee_site[side]]
-            if np.linalg.norm(ee - pos) < self.cfg.reach_distance:
+            dist = float(np.linalg.norm(ee - pos))
+            m.closest_reach = min(m.closest_reach, dist)
+            if dist < self.cfg.reach_distance:
                 m.reached = True
             _, both = self._touching(data, color, side)
             if both:

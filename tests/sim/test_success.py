@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import mujoco
 import numpy as np
 import pytest
@@ -10,6 +12,7 @@ from sim_bridge.config import SimConfig
 from sim_bridge.expert import ScriptedExpert
 from sim_bridge.expert_run import run_expert_episode
 from sim_bridge.sim import SimCore
+from sim_bridge.task import Milestones
 from xr1_policy_node.kinematics import ChunkSolver
 
 
@@ -80,3 +83,18 @@ def test_a_cube_held_in_the_gripper_inside_the_bin_is_not_a_success():
     assert sim.task.milestones.grasped and sim.task.milestones.lifted
     assert not sim.task.is_success(sim.data)  # but still held
     assert not sim.task.milestones.placed
+
+
+def test_closest_reach_is_the_latched_minimum_distance_to_the_target_cube(sim: SimCore):
+    assert json.loads(Milestones().to_json())["closest_reach"] is None  # nothing measured yet
+    ee = sim.data.site_xpos[sim.task._ee_site["left"]].copy()
+    place_cube(sim, "red", ee + (0.0, 0.0, -0.2))
+    m = sim.task.update(sim.data)
+    assert m.closest_reach <= 0.2 + 1e-6 and not m.reached
+    place_cube(sim, "red", ee + (0.0, 0.0, -0.01))
+    m = sim.task.update(sim.data)
+    assert m.closest_reach == pytest.approx(0.01, abs=1e-6) and m.reached
+    place_cube(sim, "red", ee + (0.0, 0.0, -0.3))
+    m = sim.task.update(sim.data)
+    assert m.closest_reach == pytest.approx(0.01, abs=1e-6)  # kept: the nearest so far
+    assert json.loads(m.to_json())["closest_reach"] == pytest.approx(0.01, abs=1e-6)

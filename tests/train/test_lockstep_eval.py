@@ -52,6 +52,7 @@ def test_committed_checkpoint_completes_an_episode_in_lock_step():
     [o] = evaluate(opt, progress=lambda _: None)
     assert o.success, o
     assert all(o.milestones.values())
+    assert o.closest_mm < 40.0  # within the task's reach_distance of the cube
     assert o.chunks >= 5 and np.isfinite(o.jerk_rms)
     assert o.target in o.instruction.split()
     # the model is handed a committed prefix: every chunk after the first has one (0.1 s of

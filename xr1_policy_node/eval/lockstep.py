@@ -58,6 +58,7 @@ class LockstepOutcome:
     faults: tuple[str, ...]
     # committed actions handed to the model with each request after the first (the clean prefix)
     prefix_steps: tuple[int, ...] = ()
+    closest_mm: float = float("nan")  # the nearest either EE came to the target cube
 
 
 def jerk_figures(positions: np.ndarray, splices: list[int], dt: float) -> tuple[float, float]:
@@ -138,7 +139,7 @@ def evaluate(opt: LockstepOptions, progress=print) -> list[LockstepOutcome]:
                 progress(f"[lockstep] seed {seed:3d} {o.target:5s} "
                          f"{'SUCCESS' if o.success else 'fail   '} {o.sim_time:5.1f} s  "
                          f"milestones {[m for m in MILESTONES if o.milestones.get(m)]}  "
-                         f"chunks {o.chunks}  jerk rms {o.jerk_rms:.0f} splice {o.jerk_at_splice:.0f}  "
+                         f"closest {o.closest_mm:.0f} mm  chunks {o.chunks}  jerk rms {o.jerk_rms:.0f} splice {o.jerk_at_splice:.0f}  "
                          f"prefix {np.mean(o.prefix_steps) if o.prefix_steps else 0:.1f}")
         finally:
             renderer.close()
@@ -190,21 +191,25 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
         seed, spec.target, spec.instruction, success_at is not None,
         {k: bool(getattr(m, k)) for k in MILESTONES},
         (success_at if success_at is not None else sim.time) - t0, len(splices), rms, at_splice,
-        tuple(ctl.faults(sim.time)))
+        tuple(ctl.faults(sim.time)), closest_mm=1e3 * m.closest_reach)
 
 
 def summary_table(rows: dict[str, list[LockstepOutcome]]) -> str:
-    """Markdown: one line per setting (success, mean time to success, jerk)."""
+    """Markdown: one line per setting (success, mean time to success, jerk, how near the
+    failures came to the target cube)."""
     out = ["| setting | success | mean s to success | jerk rms | jerk at splices | mean prefix | "
-           + " | ".join(MILESTONES) + " |", "|---|---|---|---|---|---|" + "---|" * len(MILESTONES)]
+           "failures' closest mm (median) | " + " | ".join(MILESTONES) + " |",
+           "|---|---|---|---|---|---|---|" + "---|" * len(MILESTONES)]
     for name, oc in rows.items():
         ok = [o for o in oc if o.success]
         t = f"{np.mean([o.sim_time for o in ok]):.1f}" if ok else "-"
+        short = [o.closest_mm for o in oc if not o.success]
+        near = f"{np.median(short):.0f}" if short else "-"
         marks = " | ".join(str(sum(o.milestones[k] for o in oc)) for k in MILESTONES)
         out.append(f"| {name} | {len(ok)} / {len(oc)} | {t} | "
                    f"{np.nanmean([o.jerk_rms for o in oc]):.0f} | "
                    f"{np.nanmean([o.jerk_at_splice for o in oc]):.0f} | "
-                   f"{np.mean([s for o in oc for s in o.prefix_steps] or [0]):.1f} | {marks} |")
+                   f"{np.mean([s for o in oc for s in o.prefix_steps] or [0]):.1f} | {near} | {marks} |")
     return "\n".join(out)
 
 
