@@ -74,15 +74,15 @@ class Milestones:
     placed: bool = False  # success: inside the bin, released, at rest
     success: bool = False  # the detector's current (not latched) verdict
     first_success_time: float = field(default=math.nan)
-    # m, the nearest either EE came to the target cube so far: how far a failed reach fell short
+    # m, the nearest either EE came to the target cube so far: how far a failed reach fell short.
+    # Left out of the JSON: the bridge publishes on change, and this changes every tick.
     closest_reach: float = field(default=math.inf)
 
     def to_json(self) -> str:
         d = asdict(self)
+        del d["closest_reach"]
         if math.isnan(d["first_success_time"]):
             d["first_success_time"] = None
-        if math.isinf(d["closest_reach"]):
-            d["closest_reach"] = None
         return json.dumps(d, sort_keys=True)
 
 

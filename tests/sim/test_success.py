@@ -86,7 +86,7 @@ def test_a_cube_held_in_the_gripper_inside_the_bin_is_not_a_success():
 
 
 def test_closest_reach_is_the_latched_minimum_distance_to_the_target_cube(sim: SimCore):
-    assert json.loads(Milestones().to_json())["closest_reach"] is None  # nothing measured yet
+    assert Milestones().closest_reach == float("inf")  # nothing measured yet
     ee = sim.data.site_xpos[sim.task._ee_site["left"]].copy()
     place_cube(sim, "red", ee + (0.0, 0.0, -0.2))
     m = sim.task.update(sim.data)
@@ -97,4 +97,5 @@ def test_closest_reach_is_the_latched_minimum_distance_to_the_target_cube(sim: S
     place_cube(sim, "red", ee + (0.0, 0.0, -0.3))
     m = sim.task.update(sim.data)
     assert m.closest_reach == pytest.approx(0.01, abs=1e-6)  # kept: the nearest so far
-    assert json.loads(m.to_json())["closest_reach"] == pytest.approx(0.01, abs=1e-6)
+    # not on the topic: the bridge publishes the JSON on change, this changes every tick
+    assert "closest_reach" not in json.loads(m.to_json())
