@@ -5,7 +5,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup demo test bench lint msgs clean train-small train-full eval
+.PHONY: setup demo test bench lint msgs clean train-small train-full eval eval-full
 
 setup:            ## create .venv, install everything, build xr1_msgs (quick when done)
 	@bash scripts/setup.sh
@@ -83,6 +83,11 @@ train-full: setup  ## record 240 full-task demos + 2000 paired first frames, tra
 
 eval: setup       ## 20 held-out seeds, sim in the loop, with the committed checkpoint -> build/eval
 	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --phrasings all --out build/eval
+
+FULL_CKPT ?= build/xr1-small-full
+eval-full: setup  ## 2 x 20 held-out seeds of the full task (config/sim.yaml) through the node, default node config -> build/eval_full
+	$(PY) -m xr1_policy_node.eval --checkpoint $(FULL_CKPT) --sim-config config/sim.yaml --seeds 40:60 --phrasings all --out build/eval_full/run1
+	$(PY) -m xr1_policy_node.eval --checkpoint $(FULL_CKPT) --sim-config config/sim.yaml --seeds 60:80 --phrasings all --out build/eval_full/run2
 
 lint: setup
 	$(VENV)/bin/ruff check .
