@@ -10,10 +10,13 @@ import pytest
 
 from xr1_policy_node.eval.lockstep import (
     LockstepOptions,
+    LockstepOutcome,
     checkpoint_with_noise,
     evaluate,
     jerk_figures,
+    summary_table,
 )
+from xr1_policy_node.eval.run import MILESTONES
 
 ROOT = Path(__file__).resolve().parents[2]
 CKPT = ROOT / "checkpoints/xr1-small"
@@ -42,6 +45,18 @@ def test_noise_override_is_a_copy_and_leaves_the_checkpoint_alone():
         assert same == str(CKPT)
 
 
+def test_summary_says_how_near_the_failures_came_and_on_which_arm():
+    def outcome(success, closest, moved):
+        return LockstepOutcome(0, "red", "", success, dict.fromkeys(MILESTONES, success), 10.0, 5,
+                               1.0, 1.0, (), (3,), closest, "left", moved)
+
+    row = summary_table({"x": [outcome(True, 2.0, "left"), outcome(False, 90.0, "left"),
+                               outcome(False, 210.0, "right"), outcome(False, 100.0, "right")]})
+    cells = [c.strip() for c in row.splitlines()[-1].split("|")[1:-1]]
+    assert cells[:2] == ["x", "1 / 4"]
+    assert cells[6:8] == ["100", "1 / 3"]  # the failures' median closest; one on the expert's arm
+
+
 @pytest.mark.slow
 def test_committed_checkpoint_completes_an_episode_in_lock_step():
     """The committed checkpoint on its two-slot task with the default node params (a clean
@@ -53,6 +68,7 @@ def test_committed_checkpoint_completes_an_episode_in_lock_step():
     assert o.success, o
     assert all(o.milestones.values())
     assert o.closest_mm < 40.0  # within the task's reach_distance of the cube
+    assert o.moved_arm == o.expert_arm
     assert o.chunks >= 5 and np.isfinite(o.jerk_rms)
     assert o.target in o.instruction.split()
     # the model is handed a committed prefix: every chunk after the first has one (0.1 s of

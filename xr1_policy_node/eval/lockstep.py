@@ -59,6 +59,8 @@ class LockstepOutcome:
     # committed actions handed to the model with each request after the first (the clean prefix)
     prefix_steps: tuple[int, ...] = ()
     closest_mm: float = float("nan")  # the nearest either EE came to the target cube
+    expert_arm: str = ""  # the arm the experts use: the one on the target cube's side
+    moved_arm: str = ""  # the arm whose EE travelled farther (the one the policy chose)
 
 
 def jerk_figures(positions: np.ndarray, splices: list[int], dt: float) -> tuple[float, float]:
@@ -139,6 +141,7 @@ def evaluate(opt: LockstepOptions, progress=print) -> list[LockstepOutcome]:
                 progress(f"[lockstep] seed {seed:3d} {o.target:5s} "
                          f"{'SUCCESS' if o.success else 'fail   '} {o.sim_time:5.1f} s  "
                          f"milestones {[m for m in MILESTONES if o.milestones.get(m)]}  "
+                         f"moved {o.moved_arm:5s} (expert {o.expert_arm:5s})  "
                          f"closest {o.closest_mm:.0f} mm  chunks {o.chunks}  jerk rms {o.jerk_rms:.0f} splice {o.jerk_at_splice:.0f}  "
                          f"prefix {np.mean(o.prefix_steps) if o.prefix_steps else 0:.1f}")
         finally:
@@ -164,6 +167,8 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
     next_frame, success_at = t0, None
     commanded, splices, last_chunk = [], [], 0
     m = sim.task.milestones
+    ee_sites = [sim.task._ee_site[side] for side in ("left", "right")]
+    ee_last, ee_path = sim.data.site_xpos[ee_sites].copy(), np.zeros(2)
     while sim.time - t0 < opt.episode_s:
         t = clock[0] = sim.time
         ctl.on_joint_state(sim.joint_positions(), t, t)
@@ -182,6 +187,9 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
                 splices.append(len(commanded) - 1)
                 last_chunk = chunk_id
         m = sim.step_control()
+        ee = sim.data.site_xpos[ee_sites]
+        ee_path += np.linalg.norm(ee - ee_last, axis=1)
+        ee_last = ee.copy()
         if success_at is None and m.placed:
             success_at = sim.time
         if success_at is not None and sim.time - success_at >= opt.settle_s:
@@ -191,25 +199,29 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
         seed, spec.target, spec.instruction, success_at is not None,
         {k: bool(getattr(m, k)) for k in MILESTONES},
         (success_at if success_at is not None else sim.time) - t0, len(splices), rms, at_splice,
-        tuple(ctl.faults(sim.time)), closest_mm=1e3 * m.closest_reach)
+        tuple(ctl.faults(sim.time)), closest_mm=1e3 * m.closest_reach,
+        expert_arm="left" if spec.cubes[spec.target].y >= 0 else "right",  # REP-103: +y left
+        moved_arm=("left", "right")[int(np.argmax(ee_path))])
 
 
 def summary_table(rows: dict[str, list[LockstepOutcome]]) -> str:
     """Markdown: one line per setting (success, mean time to success, jerk, how near the
     failures came to the target cube)."""
     out = ["| setting | success | mean s to success | jerk rms | jerk at splices | mean prefix | "
-           "failures' closest mm (median) | " + " | ".join(MILESTONES) + " |",
-           "|---|---|---|---|---|---|---|" + "---|" * len(MILESTONES)]
+           "failures' closest mm (median) | failures on the expert's arm | "
+           + " | ".join(MILESTONES) + " |",
+           "|---|---|---|---|---|---|---|---|" + "---|" * len(MILESTONES)]
     for name, oc in rows.items():
         ok = [o for o in oc if o.success]
         t = f"{np.mean([o.sim_time for o in ok]):.1f}" if ok else "-"
-        short = [o.closest_mm for o in oc if not o.success]
-        near = f"{np.median(short):.0f}" if short else "-"
+        failed = [o for o in oc if not o.success]
+        near = f"{np.median([o.closest_mm for o in failed]):.0f}" if failed else "-"
+        on_arm = f"{sum(o.moved_arm == o.expert_arm for o in failed)} / {len(failed)}"
         marks = " | ".join(str(sum(o.milestones[k] for o in oc)) for k in MILESTONES)
         out.append(f"| {name} | {len(ok)} / {len(oc)} | {t} | "
                    f"{np.nanmean([o.jerk_rms for o in oc]):.0f} | "
                    f"{np.nanmean([o.jerk_at_splice for o in oc]):.0f} | "
-                   f"{np.mean([s for o in oc for s in o.prefix_steps] or [0]):.1f} | {near} | {marks} |")
+                   f"{np.mean([s for o in oc for s in o.prefix_steps] or [0]):.1f} | {near} | {on_arm} | {marks} |")
     return "\n".join(out)
 
 
