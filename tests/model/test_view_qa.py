@@ -60,6 +60,9 @@ def test_view_qa_weight_must_be_finite_and_not_negative(cfg):
         with pytest.raises(ConfigError, match="view_qa_weight"):
             cfg.replace(view_qa_weight=bad)
     assert cfg.view_qa_weight == 0.0  # off unless asked for: the release has no such term
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ConfigError, match="view_qa_where"):
+            cfg.replace(view_qa_where=bad)
 
 
 def test_a_closed_answer_set_scores_among_its_own_tokens(pre, cfg):

@@ -81,13 +81,14 @@ def test_training_cli_from_a_checkpoint_dir_exports_a_servable_policy(tiny_demo,
         main(args)
     assert main([*args, "--include-failed", "--export-noise-scale", "0",
                  "--prefix-noise", "0.25", "--tau-grid", "0.5", "--flow-prediction", "sample",
-                 "--loss", "release", "--view-qa", "0.5"]) == 0
+                 "--loss", "release", "--view-qa", "0.5", "--view-qa-where", "0.5"]) == 0
     policy = Policy.from_checkpoint(tmp_path / "policy")
     assert policy.cfg.noise_scale == 0.0  # served from the prior's mean, as exported
     assert policy.cfg.prefix_noise_std == 0.25  # what it was trained with, on record
     assert policy.cfg.tau_grid_prob == 0.5
     assert (policy.cfg.flow_prediction, policy.cfg.loss) == ("sample", "release")
     assert policy.cfg.view_qa_weight == 0.5  # trained with questions about its views
+    assert policy.cfg.view_qa_where == 0.5  # half of them asking where a cube is
     history = json.loads((tmp_path / "run" / "history.json").read_text())
     assert history and all(np.isfinite(h["view_qa"]) for h in history)
     # a restart takes its own flags: the one copy of the init is rewritten, not kept as it was

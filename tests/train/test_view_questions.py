@@ -6,12 +6,17 @@ import numpy as np
 import pytest
 
 from xr1_policy_node.data.view_questions import (
+    ANSWERS,
+    NOT_IN_VIEW,
     QUESTIONS,
+    WHERE_ANSWERS,
     answer,
     colour_pixels,
     view_question,
     view_questions,
     visible_cubes,
+    where_answer,
+    where_question,
 )
 
 TABLE = (230, 180, 140)  # the table's tan: red leads green by 50, under the margin
@@ -45,6 +50,34 @@ def test_answers_and_questions():
     assert {q for q, _ in qa} == set(QUESTIONS.values())  # both wrists get asked about
 
 
+def test_where_names_the_cell_of_the_colours_centroid():
+    im = np.full((16, 16, 3), TABLE, np.uint8)
+    assert where_answer(im, "red") == NOT_IN_VIEW
+    im[0:3, 0:3] = RED  # top left
+    im[12:15, 9:12] = GREEN  # centroid (13, 10) of 16: cell (6, 5) of 8
+    assert where_answer(im, "red") == "row 1, column 1"
+    assert where_answer(im, "green") == "row 7, column 6"
+    images = {"ego": im, "left_wrist": view(), "right_wrist": view(GREEN)}
+    assert where_question(images, "ego", "green") == (
+        "Where does the ego camera see the green cube?", "row 7, column 6")
+    assert where_question(images, "left_wrist", "red")[1] == NOT_IN_VIEW
+    assert set(WHERE_ANSWERS) <= set(ANSWERS) and len(set(WHERE_ANSWERS)) == 65
+    with pytest.raises(ValueError, match="no camera"):
+        where_question(images, "back", "red")
+
+
+def test_a_share_of_the_questions_asks_where():
+    images = {"ego": view(RED, GREEN), "left_wrist": view(GREEN), "right_wrist": view()}
+    which = view_questions([images] * 40, np.random.default_rng(0))
+    assert view_questions([images] * 40, np.random.default_rng(0), where=0.0) == which
+    assert all(q.startswith("Where") for q, _ in view_questions([images] * 40,
+                                                                np.random.default_rng(1), 1.0))
+    mixed = [q for q, _ in view_questions([images] * 200, np.random.default_rng(2), 0.5)]
+    assert 60 < sum(q.startswith("Where") for q in mixed) < 140
+    with pytest.raises(ValueError, match="probability"):
+        view_questions([images], np.random.default_rng(0), where=1.5)
+
+
 def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="colour"):
         colour_pixels(view(), "blue")
@@ -70,3 +103,8 @@ def test_sample_batch_carries_questions_only_when_asked(tiny_demo):
     for obs, (q, a) in zip(batch.observations, batch.questions, strict=True):
         wrist = next(v for v, text in QUESTIONS.items() if text == q)
         assert a == answer(visible_cubes(obs.images[wrist]))
+    # where questions, answered from the views the model is shown
+    batch = sample_batch(d, idx, np.random.default_rng(0), where=1.0)
+    for obs, (q, a) in zip(batch.observations, batch.questions, strict=True):
+        cam = next(c for c in ("ego", "left_wrist", "right_wrist") if c.replace("_", " ") in q)
+        assert a == where_answer(obs.images[cam], "red" if "red" in q else "green")

@@ -6,6 +6,11 @@ the point. The arm to use is the named colour's side, an XOR of the word and the
 action loss alone leaves at chance once the cubes can lie anywhere. A word-free target next to
 it lets the VLM learn to see which cube is where first (checkpoints/README.md, "Seeing before
 binding"). The answers come from the pixels by a colour rule, so any recording can be used.
+
+"Where" questions ask the same of a cube's place: "Where does the ego camera see the red
+cube?" - "row 2, column 3" (the cell of a GRID x GRID split of the view that holds the colour's
+pixels' centroid). The reach needs the named cube's place, and the action loss alone taught
+the full-task policy to reach for where cubes are on average (checkpoints/README.md).
 """
 
 from __future__ import annotations
@@ -22,10 +27,13 @@ QUESTIONS = {
     "left_wrist": "Which cube does the left wrist camera see?",
     "right_wrist": "Which cube does the right wrist camera see?",
 }
+CAMERA_NAMES = {"ego": "the ego camera", "left_wrist": "the left wrist camera",
+                "right_wrist": "the right wrist camera"}
+GRID = 8  # rows and columns of the cells a "where" answer names
 
 
-def colour_pixels(image: np.ndarray, colour: str) -> int:
-    """Pixels of an (H, W, 3) uint8 RGB view that are clearly the named cube's colour."""
+def colour_mask(image: np.ndarray, colour: str) -> np.ndarray:
+    """(H, W) bool: the pixels of an (H, W, 3) uint8 RGB view clearly the named cube's colour."""
     if colour not in CUBE_CHANNELS:
         raise ValueError(f"colour must be one of {sorted(CUBE_CHANNELS)}, got {colour!r}")
     im = np.asarray(image)
@@ -34,8 +42,12 @@ def colour_pixels(image: np.ndarray, colour: str) -> int:
     im = im.astype(np.int16)
     c = CUBE_CHANNELS[colour]
     others = [k for k in range(3) if k != c]
-    return int(((im[..., c] > im[..., others[0]] + MARGIN)
-                & (im[..., c] > im[..., others[1]] + MARGIN)).sum())
+    return (im[..., c] > im[..., others[0]] + MARGIN) & (im[..., c] > im[..., others[1]] + MARGIN)
+
+
+def colour_pixels(image: np.ndarray, colour: str) -> int:
+    """Pixels of an (H, W, 3) uint8 RGB view that are clearly the named cube's colour."""
+    return int(colour_mask(image, colour).sum())
 
 
 def visible_cubes(image: np.ndarray, min_pixels: int = 1) -> list[str]:
@@ -49,8 +61,23 @@ def answer(colours: Sequence[str]) -> str:
     return "the " + " and the ".join(colours) + (" cube" if len(colours) == 1 else " cubes")
 
 
+def where_answer(image: np.ndarray, colour: str) -> str:
+    """The GRID cell (1-based, row from the top) of the colour's pixels' centroid, or that the
+    view does not show it."""
+    rows, cols = np.nonzero(colour_mask(image, colour))
+    if rows.size == 0:
+        return NOT_IN_VIEW
+    h, w = image.shape[:2]
+    r = min(GRID - 1, int(rows.mean() + 0.5) * GRID // h)
+    c = min(GRID - 1, int(cols.mean() + 0.5) * GRID // w)
+    return f"row {r + 1}, column {c + 1}"
+
+
+NOT_IN_VIEW = "not in view"
+WHERE_ANSWERS = (NOT_IN_VIEW,) + tuple(f"row {r}, column {c}" for r in range(1, GRID + 1)
+                                      for c in range(1, GRID + 1))
 # every answer there is: the loss scores an answer's tokens against these only
-ANSWERS = tuple(answer(c) for c in ([], ["red"], ["green"], ["red", "green"]))
+ANSWERS = tuple(answer(c) for c in ([], ["red"], ["green"], ["red", "green"])) + WHERE_ANSWERS
 
 
 def view_question(images: Mapping[str, np.ndarray], view: str) -> tuple[str, str]:
@@ -60,8 +87,26 @@ def view_question(images: Mapping[str, np.ndarray], view: str) -> tuple[str, str
     return QUESTIONS[view], answer(visible_cubes(images[view]))
 
 
-def view_questions(images: Sequence[Mapping[str, np.ndarray]], rng: np.random.Generator
-                   ) -> list[tuple[str, str]]:
-    """One question per observation, about a wrist view drawn at random."""
-    views = sorted(QUESTIONS)
-    return [view_question(im, views[int(rng.integers(len(views)))]) for im in images]
+def where_question(images: Mapping[str, np.ndarray], view: str, colour: str) -> tuple[str, str]:
+    """(question, answer): where one view of an observation shows the named cube."""
+    if view not in CAMERA_NAMES:
+        raise ValueError(f"no camera {view!r}; cameras: {sorted(CAMERA_NAMES)}")
+    return (f"Where does {CAMERA_NAMES[view]} see the {colour} cube?",
+            where_answer(images[view], colour))
+
+
+def view_questions(images: Sequence[Mapping[str, np.ndarray]], rng: np.random.Generator,
+                   where: float = 0.0) -> list[tuple[str, str]]:
+    """One question per observation: with probability `where`, where a view drawn at random
+    shows a cube drawn at random; otherwise which cubes a wrist view drawn at random shows."""
+    if not 0.0 <= where <= 1.0:
+        raise ValueError(f"where must be a probability in [0, 1], got {where}")
+    views, cameras, colours = sorted(QUESTIONS), sorted(CAMERA_NAMES), sorted(CUBE_CHANNELS)
+    out = []
+    for im in images:
+        if where > 0 and rng.random() < where:  # (where 0 keeps the draws of before)
+            out.append(where_question(im, cameras[int(rng.integers(len(cameras)))],
+                                      colours[int(rng.integers(len(colours)))]))
+        else:
+            out.append(view_question(im, views[int(rng.integers(len(views)))]))
+    return out

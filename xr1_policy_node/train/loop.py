@@ -76,13 +76,14 @@ def draw_probabilities(episode: np.ndarray, early_frames: int, weight: float) ->
     return w / w.sum()
 
 
-def sample_batch(d: SampleArrays, idx: np.ndarray, questions: np.random.Generator | None = None
-                 ) -> TrainBatch:
+def sample_batch(d: SampleArrays, idx: np.ndarray, questions: np.random.Generator | None = None,
+                 where: float = 0.0) -> TrainBatch:
     """The TrainBatch of samples `idx` of a dataset (views, state, instruction, actions, mask,
-    executing chunks; with a generator, a question about a wrist view of each)."""
+    executing chunks; with a generator, a question about a view of each, a share `where` of
+    them asking where a cube is)."""
     obs = [Observation({cam: np.asarray(d.images[cam][i]) for cam in d.images}, d.states[i])
            for i in idx]
-    qa = None if questions is None else view_questions([o.images for o in obs], questions)
+    qa = None if questions is None else view_questions([o.images for o in obs], questions, where)
     choices = None if qa is None else ANSWERS
     return TrainBatch(obs, [d.instructions[d.episode[i]] for i in idx], d.actions[idx],
                       np.repeat(d.action_mask[None], len(idx), 0),
@@ -128,8 +129,9 @@ class FineTuner:
 
     # --- batches -------------------------------------------------------------------------
     def batch(self, idx: np.ndarray) -> TrainBatch:
-        qa = self.sampler if self.model.cfg.view_qa_weight > 0 else None
-        return sample_batch(self.data, idx, qa)
+        cfg = self.model.cfg
+        qa = self.sampler if cfg.view_qa_weight > 0 else None
+        return sample_batch(self.data, idx, qa, cfg.view_qa_where)
 
     # --- checkpoints ---------------------------------------------------------------------
     def save(self, name: str = "last") -> Path:
