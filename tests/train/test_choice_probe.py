@@ -4,8 +4,9 @@ one), and probing bags that stop after a few frames."""
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from xr1_policy_node.train.choice_probe import ee_position_slices, moving_arm
+from xr1_policy_node.train.choice_probe import ee_position_slices, moving_arm, reach_figures
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -21,13 +22,32 @@ def test_the_arm_with_the_larger_ee_deltas_is_the_moving_one():
     assert moving_arm(chunk, ee_pos) == "left"
 
 
+def test_reach_figures_tell_a_reach_for_the_cube_from_a_reach_for_the_mean():
+    rng = np.random.default_rng(0)
+    expert = rng.normal(0.0, 0.05, (40, 3))
+    arms = ["left"] * 20 + ["right"] * 20
+    exact = reach_figures(arms, expert, expert)
+    assert exact["left"]["error_mm"] == 0.0 and exact["left"]["r2"] == 1.0
+    assert exact["right"]["blind_error_mm"] > 30  # the spread of where the cubes are
+    mean = np.concatenate([np.repeat(expert[:20].mean(0, keepdims=True), 20, 0),
+                           np.repeat(expert[20:].mean(0, keepdims=True), 20, 0)])
+    blind = reach_figures(arms, mean, expert)
+    for arm in ("left", "right"):
+        assert blind[arm]["error_mm"] == pytest.approx(blind[arm]["blind_error_mm"])
+        assert blind[arm]["r2"] == pytest.approx(0.0, abs=1e-9)
+
+
 def test_probes_the_first_frame_of_a_bag_that_never_got_to_placed(tiny_demo):
     # The test recording stops after a few frames (like `data record --max-frames`): the
     # reader's success and length filters must not drop it, and it counts as held out.
     from xr1_policy_node.train.choice_probe import probe
 
     bag, _, spec = tiny_demo
-    counts = probe(str(ROOT / "checkpoints/xr1-small"), None, data=[str(bag)])
+    reach: list = []
+    counts = probe(str(ROOT / "checkpoints/xr1-small"), None, data=[str(bag)], reach=reach)
     assert sum(counts.values()) == 1
-    ((split, colour, expert, _agree),) = counts
+    ((split, colour, expert, agree),) = counts
+    [(arm, agrees, predicted, expert_end)] = reach
+    assert (arm, agrees) == (expert, agree)
+    assert predicted.shape == expert_end.shape == (3,) and np.all(np.isfinite(predicted))
     assert split == "val" and colour == spec.target and expert in ("left", "right")

@@ -13,6 +13,11 @@ that has started moving), which is why a policy can fit the data well and still 
 instruction. This probe integrates the flow from zero noise (as the node serves xr1-small)
 at every first frame of a dataset cache and counts how often the arm that moves most agrees
 with the expert's, per instruction colour and expert arm.
+
+It also says whether the first chunk heads for the cube: where the expert's arm is at the
+chunk's end (its last EE position delta), against the expert's own chunk. A policy that ignores
+where the cube is and reaches for where cubes lie on average scores no better than that mean
+(the "blind" figure), and explains none of the spread (R^2 0).
 """
 
 from __future__ import annotations
@@ -39,8 +44,26 @@ def moving_arm(actions: np.ndarray, ee_pos: dict[str, slice]) -> str:
     return "left" if moved["left"] > moved["right"] else "right"
 
 
+def reach_figures(arms: list[str], predicted: np.ndarray, expert: np.ndarray) -> dict:
+    """Per expert arm: median distance (mm) of the predicted chunk-end EE delta (N, 3) from the
+    expert's, the same for the arm's mean expert delta (blind to the cube), and the R^2 of the
+    prediction over the expert deltas' spread."""
+    arms, predicted, expert = np.asarray(arms), np.asarray(predicted), np.asarray(expert)
+    out = {}
+    for arm in sorted(set(arms.tolist())):
+        p, e = predicted[arms == arm], expert[arms == arm]
+        spread = ((e - e.mean(0)) ** 2).sum()
+        out[arm] = {"n": int(len(e)),
+                    "error_mm": 1e3 * float(np.median(np.linalg.norm(p - e, axis=1))),
+                    "blind_error_mm": 1e3 * float(np.median(np.linalg.norm(e - e.mean(0), axis=1))),
+                    "r2": float(1 - ((p - e) ** 2).sum() / spread) if spread > 0 else float("nan")}
+    return out
+
+
 def probe(checkpoint: str, cache: str | None, val_episodes: int = 8, head: str = "flow",
-          data: list[str] | None = None) -> Counter:
+          data: list[str] | None = None, reach: list | None = None) -> Counter:
+    """Counts of (split, colour, expert arm, agrees); with a list `reach`, appends (expert arm,
+    agrees, predicted and expert chunk-end EE delta of that arm) for every first frame to it."""
     import torch
 
     from xr1_policy_node.data.dataset import load_cache
@@ -82,8 +105,12 @@ def probe(checkpoint: str, cache: str | None, val_episodes: int = 8, head: str =
         expert = moving_arm(data.actions[i], ee_pos)
         split = "val" if ep >= n - val_episodes else "train"
         colour = next((w for w in data.instructions[ep].split() if w in ("red", "green")), "?")
-        agree = moving_arm(norm.denormalise_actions(pred.numpy())[0], ee_pos) == expert
+        chunk = norm.denormalise_actions(pred.numpy())[0]
+        agree = moving_arm(chunk, ee_pos) == expert
         counts[(split, colour, expert, agree)] += 1
+        if reach is not None:
+            reach.append((expert, agree, chunk[-1, ee_pos[expert]],
+                          np.asarray(data.actions[i])[-1, ee_pos[expert]]))
     return counts
 
 
@@ -97,7 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--head", choices=("flow", "choice"), default="flow",
                     help="flow: from zero noise, as xr1-small is served")
     args = ap.parse_args(argv)
-    counts = probe(args.checkpoint, args.cache, args.val_episodes, args.head, args.data)
+    reach: list = []
+    counts = probe(args.checkpoint, args.cache, args.val_episodes, args.head, args.data, reach)
     for split in ("train", "val"):
         rows = {k[1:]: v for k, v in counts.items() if k[0] == split}
         if not rows:
@@ -108,6 +136,13 @@ def main(argv: list[str] | None = None) -> int:
         for colour, arm in sorted({k[:2] for k in rows}):
             ok, bad = rows.get((colour, arm, True), 0), rows.get((colour, arm, False), 0)
             print(f"  {colour:5s} cube, expert uses the {arm:5s} arm: {ok}/{ok + bad}")
+    # where the arm is right: a wrong arm's small deltas would count as a short reach
+    agreed = [r for r in reach if r[1]]
+    print("the first chunk's end, where the arm agrees:" + ("" if agreed else " no such frame"))
+    arms, _, pred, expert = zip(*agreed, strict=True) if agreed else ((), (), (), ())
+    for arm, f in reach_figures(list(arms), np.array(pred), np.array(expert)).items():
+        print(f"  {arm:5s} arm, {f['n']} frames: {f['error_mm']:.0f} mm from the expert's "
+              f"(blind to the cube: {f['blind_error_mm']:.0f} mm), R^2 {f['r2']:.2f}")
     return 0
 
 
