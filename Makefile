@@ -58,7 +58,7 @@ train-small: setup  ## record 240 Markov-expert demos of the two-slot task (2 pr
 # The full task's recipe (checkpoints/README.md, "Seeing before binding"): config/sim.yaml's
 # randomisation, from the committed checkpoint, every stage co-trained on questions about the
 # wrist views (--view-qa 1) and keeping its norm stats. Not the committed checkpoint yet.
-train-full: setup  ## record 240 full-task demos + 2000 paired first frames, train three stages from checkpoints/xr1-small -> build/xr1-small-full
+train-full: setup  ## record 240 full-task demos + 2000 paired first frames, train three stages from checkpoints/xr1-small (about 120 min) -> build/xr1-small-full
 	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_train.yaml --seeds 3000:3240 \
 	  --noise 0.01 --workers 2 --out build/demos_full
 	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_train_first_frames.yaml \
@@ -74,12 +74,13 @@ train-full: setup  ## record 240 full-task demos + 2000 paired first frames, tra
 	  --cache build/train_full/cache_decision --steps 1000 --batch-size 16 --lr 3e-4 --seed 0 \
 	  --ckpt-every 500 --val-every 500 --val-episodes 8 --early-frames 1 --early-weight 1500 \
 	  --freeze-embeddings --view-qa 1
-	# stage 3, the skill back at a low learning rate, exported with noise 1 as served
+	# stage 3, the skill back; half the questions ask where a camera sees a cube
 	$(PY) -m xr1_policy_node.train --data build/demos_full --norm-from-init \
-	  --init build/train_full/run_decision/last --out build/train_full/run_polish \
-	  --cache build/train_full/cache_full --steps 1000 --batch-size 16 --lr 1e-4 --seed 0 \
+	  --init build/train_full/run_decision/last --out build/train_full/run_polish_where \
+	  --cache build/train_full/cache_full --steps 1500 --batch-size 16 --lr 3e-4 --seed 0 \
 	  --ckpt-every 500 --val-every 500 --val-episodes 8 --early-frames 8 --early-weight 6 \
-	  --freeze-embeddings --view-qa 1 --export build/xr1-small-full --export-noise-scale 1
+	  --freeze-embeddings --view-qa 1 --view-qa-where 0.5 --export build/xr1-small-full \
+	  --export-noise-scale 1
 
 eval: setup       ## 20 held-out seeds, sim in the loop, with the committed checkpoint -> build/eval
 	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --phrasings all --out build/eval
