@@ -19,6 +19,11 @@ from sim_bridge.sim import SimCore
 from xr1_policy_node.kinematics.names import EE_SITES
 
 
+def arm_for(cube_y_in_base: float) -> str:
+    """The arm the experts take a cube with: the one on its side (REP-103: +y is left)."""
+    return "left" if cube_y_in_base >= 0 else "right"
+
+
 @dataclass(frozen=True)
 class ExpertChunk:
     actions: np.ndarray  # (H, D) in the robot's action layout
@@ -71,7 +76,7 @@ class ScriptedExpert:
         q = sim.joint_positions()
         base_in_world = self._base_T(q)
         cube_in_base = np.linalg.solve(base_in_world, np.append(cube_pos, 1.0))[:3]
-        self.arm = "left" if cube_in_base[1] >= 0 else "right"
+        self.arm = arm_for(cube_in_base[1])
         other = "right" if self.arm == "left" else "left"
         centre, rot, half = sim.task.bin_interior(sim.data)
         floor = centre - rot[:, 2] * half[2]

@@ -226,6 +226,10 @@ class PickPlaceTask:
         d = self._cube_dadr[color]
         return float(np.linalg.norm(data.qvel[d:d + 3])) < self.cfg.rest_speed
 
+    def ee_positions(self, data: mujoco.MjData) -> np.ndarray:
+        """(2, 3) world positions of the left and the right EE site (a copy)."""
+        return data.site_xpos[[self._ee_site["left"], self._ee_site["right"]]]
+
     def update(self, data: mujoco.MjData) -> Milestones:
         """Advance the latched milestones from the current state (call after mj_step)."""
         m = self.milestones
@@ -233,8 +237,7 @@ class PickPlaceTask:
             return m
         color = self.spec.target
         pos, _ = self.cube_pose(data, color)
-        for side in ("left", "right"):
-            ee = data.site_xpos[self._ee_site[side]]
+        for side, ee in zip(("left", "right"), self.ee_positions(data), strict=True):
             dist = float(np.linalg.norm(ee - pos))
             m.closest_reach = min(m.closest_reach, dist)
             if dist < self.cfg.reach_distance:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sim_bridge.config import SimConfig
-from sim_bridge.expert import ScriptedExpert
+from sim_bridge.expert import ScriptedExpert, arm_for
 from sim_bridge.expert_run import run_expert_episode
 from sim_bridge.sim import SimCore
 from xr1_policy_node.kinematics import ChunkSolver
@@ -67,3 +67,7 @@ def test_expert_succeeds_on_at_least_90_percent_of_20_seeded_episodes(setup):
     assert sim.rejections.total == 0
     # the expert's chunks are within the safety limits and every IK step converged
     assert solver.clamps == {} and solver.not_ok == 0
+
+
+def test_the_experts_take_a_cube_with_the_arm_on_its_side():
+    assert (arm_for(0.2), arm_for(-0.2), arm_for(0.0)) == ("left", "right", "left")

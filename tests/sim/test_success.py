@@ -87,7 +87,7 @@ def test_a_cube_held_in_the_gripper_inside_the_bin_is_not_a_success():
 
 def test_closest_reach_is_the_latched_minimum_distance_to_the_target_cube(sim: SimCore):
     assert Milestones().closest_reach == float("inf")  # nothing measured yet
-    ee = sim.data.site_xpos[sim.task._ee_site["left"]].copy()
+    ee = sim.task.ee_positions(sim.data)[0]  # the left EE
     place_cube(sim, "red", ee + (0.0, 0.0, -0.2))
     m = sim.task.update(sim.data)
     assert m.closest_reach <= 0.2 + 1e-6 and not m.reached

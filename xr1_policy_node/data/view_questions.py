@@ -30,6 +30,7 @@ QUESTIONS = {
 CAMERA_NAMES = {"ego": "the ego camera", "left_wrist": "the left wrist camera",
                 "right_wrist": "the right wrist camera"}
 GRID = 8  # rows and columns of the cells a "where" answer names
+NOT_IN_VIEW = "not in view"
 
 
 def colour_mask(image: np.ndarray, colour: str) -> np.ndarray:
@@ -73,7 +74,6 @@ def where_answer(image: np.ndarray, colour: str) -> str:
     return f"row {r + 1}, column {c + 1}"
 
 
-NOT_IN_VIEW = "not in view"
 WHERE_ANSWERS = (NOT_IN_VIEW,) + tuple(f"row {r}, column {c}" for r in range(1, GRID + 1)
                                       for c in range(1, GRID + 1))
 # every answer there is: the loss scores an answer's tokens against these only

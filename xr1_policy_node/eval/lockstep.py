@@ -157,6 +157,7 @@ def _prefix_len(req) -> int:
 def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, pidx,
              camera_rate_hz: float) -> LockstepOutcome:
     from sim_bridge.commands import TrajectoryPoint
+    from sim_bridge.expert import arm_for
 
     spec = sim.reset(seed=seed)
     t0 = sim.time
@@ -167,8 +168,7 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
     next_frame, success_at = t0, None
     commanded, splices, last_chunk = [], [], 0
     m = sim.task.milestones
-    ee_sites = [sim.task._ee_site[side] for side in ("left", "right")]
-    ee_last, ee_path = sim.data.site_xpos[ee_sites].copy(), np.zeros(2)
+    ee_last, ee_path = sim.task.ee_positions(sim.data), np.zeros(2)
     while sim.time - t0 < opt.episode_s:
         t = clock[0] = sim.time
         ctl.on_joint_state(sim.joint_positions(), t, t)
@@ -187,9 +187,9 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
                 splices.append(len(commanded) - 1)
                 last_chunk = chunk_id
         m = sim.step_control()
-        ee = sim.data.site_xpos[ee_sites]
+        ee = sim.task.ee_positions(sim.data)
         ee_path += np.linalg.norm(ee - ee_last, axis=1)
-        ee_last = ee.copy()
+        ee_last = ee
         if success_at is None and m.placed:
             success_at = sim.time
         if success_at is not None and sim.time - success_at >= opt.settle_s:
@@ -200,7 +200,7 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
         {k: bool(getattr(m, k)) for k in MILESTONES},
         (success_at if success_at is not None else sim.time) - t0, len(splices), rms, at_splice,
         tuple(ctl.faults(sim.time)), closest_mm=1e3 * m.closest_reach,
-        expert_arm="left" if spec.cubes[spec.target].y >= 0 else "right",  # REP-103: +y left
+        expert_arm=arm_for(spec.cubes[spec.target].y),  # the base starts at the world origin
         moved_arm=("left", "right")[int(np.argmax(ee_path))])
 
 
