@@ -45,16 +45,17 @@ def test_noise_override_is_a_copy_and_leaves_the_checkpoint_alone():
         assert same == str(CKPT)
 
 
-def test_summary_says_how_near_the_failures_came_and_on_which_arm():
-    def outcome(success, closest, moved):
+def test_summary_says_how_near_the_failures_came_on_which_arm_and_to_which_cube():
+    def outcome(success, closest, moved, other=300.0):
         return LockstepOutcome(0, "red", "", success, dict.fromkeys(MILESTONES, success), 10.0, 5,
-                               1.0, 1.0, (), (3,), closest, "left", moved)
+                               1.0, 1.0, (), (3,), closest, "left", moved, other)
 
-    row = summary_table({"x": [outcome(True, 2.0, "left"), outcome(False, 90.0, "left"),
+    row = summary_table({"x": [outcome(True, 2.0, "left"), outcome(False, 90.0, "left", 20.0),
                                outcome(False, 210.0, "right"), outcome(False, 100.0, "right")]})
     cells = [c.strip() for c in row.splitlines()[-1].split("|")[1:-1]]
     assert cells[:2] == ["x", "1 / 4"]
     assert cells[6:8] == ["100", "1 / 3"]  # the failures' median closest; one on the expert's arm
+    assert cells[8] == "1 / 3"  # one failure came nearer the other cube than the named one
 
 
 @pytest.mark.slow
@@ -69,6 +70,7 @@ def test_committed_checkpoint_completes_an_episode_in_lock_step():
     assert all(o.milestones.values())
     assert o.closest_mm < 40.0  # within the task's reach_distance of the cube
     assert o.moved_arm == o.expert_arm
+    assert o.other_closest_mm > o.closest_mm + 50.0  # it went for the named cube
     assert o.chunks >= 5 and np.isfinite(o.jerk_rms)
     assert o.target in o.instruction.split()
     # the model is handed a committed prefix: every chunk after the first has one (0.1 s of

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import tempfile
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, replace
@@ -61,6 +62,9 @@ class LockstepOutcome:
     closest_mm: float = float("nan")  # the nearest either EE came to the target cube
     expert_arm: str = ""  # the arm the experts use: the one on the target cube's side
     moved_arm: str = ""  # the arm whose EE travelled farther (the one the policy chose)
+    # the nearest either EE came to the other cube: a failure that came nearer it than the
+    # target went for the wrong cube, not short of the right one
+    other_closest_mm: float = float("nan")
 
 
 def jerk_figures(positions: np.ndarray, splices: list[int], dt: float) -> tuple[float, float]:
@@ -142,7 +146,7 @@ def evaluate(opt: LockstepOptions, progress=print) -> list[LockstepOutcome]:
                          f"{'SUCCESS' if o.success else 'fail   '} {o.sim_time:5.1f} s  "
                          f"milestones {[m for m in MILESTONES if o.milestones.get(m)]}  "
                          f"moved {o.moved_arm:5s} (expert {o.expert_arm:5s})  "
-                         f"closest {o.closest_mm:.0f} mm  chunks {o.chunks}  jerk rms {o.jerk_rms:.0f} splice {o.jerk_at_splice:.0f}  "
+                         f"closest {o.closest_mm:.0f} mm (other cube {o.other_closest_mm:.0f})  chunks {o.chunks}  jerk rms {o.jerk_rms:.0f} splice {o.jerk_at_splice:.0f}  "
                          f"prefix {np.mean(o.prefix_steps) if o.prefix_steps else 0:.1f}")
         finally:
             renderer.close()
@@ -169,6 +173,8 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
     commanded, splices, last_chunk = [], [], 0
     m = sim.task.milestones
     ee_last, ee_path = sim.task.ee_positions(sim.data), np.zeros(2)
+    others = [c for c in spec.cubes if c != spec.target]
+    other_closest = math.inf
     while sim.time - t0 < opt.episode_s:
         t = clock[0] = sim.time
         ctl.on_joint_state(sim.joint_positions(), t, t)
@@ -190,6 +196,8 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
         ee = sim.task.ee_positions(sim.data)
         ee_path += np.linalg.norm(ee - ee_last, axis=1)
         ee_last = ee
+        for c in others:
+            other_closest = min(other_closest, _nearest(ee, sim.task.cube_pose(sim.data, c)[0]))
         if success_at is None and m.placed:
             success_at = sim.time
         if success_at is not None and sim.time - success_at >= opt.settle_s:
@@ -201,7 +209,13 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
         (success_at if success_at is not None else sim.time) - t0, len(splices), rms, at_splice,
         tuple(ctl.faults(sim.time)), closest_mm=1e3 * m.closest_reach,
         expert_arm=arm_for(spec.cubes[spec.target].y),  # the base starts at the world origin
-        moved_arm=("left", "right")[int(np.argmax(ee_path))])
+        moved_arm=("left", "right")[int(np.argmax(ee_path))],
+        other_closest_mm=1e3 * other_closest)
+
+
+def _nearest(ee: np.ndarray, point: np.ndarray) -> float:
+    """Distance from the nearer of the (2, 3) EE positions to a point, m."""
+    return float(np.min(np.linalg.norm(ee - point, axis=1)))
 
 
 def summary_table(rows: dict[str, list[LockstepOutcome]]) -> str:
@@ -209,19 +223,21 @@ def summary_table(rows: dict[str, list[LockstepOutcome]]) -> str:
     failures came to the target cube)."""
     out = ["| setting | success | mean s to success | jerk rms | jerk at splices | mean prefix | "
            "failures' closest mm (median) | failures on the expert's arm | "
+           "failures nearer the other cube | "
            + " | ".join(MILESTONES) + " |",
-           "|---|---|---|---|---|---|---|---|" + "---|" * len(MILESTONES)]
+           "|---|---|---|---|---|---|---|---|---|" + "---|" * len(MILESTONES)]
     for name, oc in rows.items():
         ok = [o for o in oc if o.success]
         t = f"{np.mean([o.sim_time for o in ok]):.1f}" if ok else "-"
         failed = [o for o in oc if not o.success]
         near = f"{np.median([o.closest_mm for o in failed]):.0f}" if failed else "-"
         on_arm = f"{sum(o.moved_arm == o.expert_arm for o in failed)} / {len(failed)}"
+        wrong = f"{sum(o.other_closest_mm < o.closest_mm for o in failed)} / {len(failed)}"
         marks = " | ".join(str(sum(o.milestones[k] for o in oc)) for k in MILESTONES)
         out.append(f"| {name} | {len(ok)} / {len(oc)} | {t} | "
                    f"{np.nanmean([o.jerk_rms for o in oc]):.0f} | "
                    f"{np.nanmean([o.jerk_at_splice for o in oc]):.0f} | "
-                   f"{np.mean([s for o in oc for s in o.prefix_steps] or [0]):.1f} | {near} | {on_arm} | {marks} |")
+                   f"{np.mean([s for o in oc for s in o.prefix_steps] or [0]):.1f} | {near} | {on_arm} | {wrong} | {marks} |")
     return "\n".join(out)
 
 
