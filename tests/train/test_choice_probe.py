@@ -6,7 +6,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from xr1_policy_node.train.choice_probe import ee_position_slices, moving_arm, reach_figures
+from xr1_policy_node.train.choice_probe import (
+    cube_figures,
+    ee_position_slices,
+    moving_arm,
+    reach_figures,
+    scene_of,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -37,6 +43,19 @@ def test_reach_figures_tell_a_reach_for_the_cube_from_a_reach_for_the_mean():
         assert blind[arm]["r2"] == pytest.approx(0.0, abs=1e-9)
 
 
+def test_cube_figures_tell_the_named_cube_from_the_other_one_per_side():
+    assert scene_of("build/x/demo_020000_red/demo_020000_red_0.mcap") == "demo_020000"
+    assert scene_of("build/x/demo_003000/demo_003000_0.mcap") == "demo_003000"
+    red, green = np.array([0.1, 0, 0, 0, 0, 0]), np.array([0.0, 0.1, 0, 0, 0, 0])
+    far_red, far_green = np.array([0, 0, 0, 0.1, 0, 0]), np.array([0, 0, 0, 0, 0.1, 0])
+    rows = [  # one scene on one side, reached right; one on both sides, reached wrong
+        ("s1", "red", "left", red + 0.01, red), ("s1", "green", "left", green, green),
+        ("s2", "red", "left", far_green, far_red), ("s2", "green", "right", far_green, far_green),
+        ("s3", "red", "left", red, red),  # no pair: not counted
+    ]
+    assert cube_figures(rows) == {"same side": (2, 2), "opposite sides": (1, 2)}
+
+
 def test_probes_the_first_frame_of_a_bag_that_never_got_to_placed(tiny_demo):
     # The test recording stops after a few frames (like `data record --max-frames`): the
     # reader's success and length filters must not drop it, and it counts as held out.
@@ -44,10 +63,16 @@ def test_probes_the_first_frame_of_a_bag_that_never_got_to_placed(tiny_demo):
 
     bag, _, spec = tiny_demo
     reach: list = []
-    counts = probe(str(ROOT / "checkpoints/xr1-small"), None, data=[str(bag)], reach=reach)
+    cubes: list = []
+    counts = probe(str(ROOT / "checkpoints/xr1-small"), None, data=[str(bag)], reach=reach,
+                   cubes=cubes)
     assert sum(counts.values()) == 1
     ((split, colour, expert, agree),) = counts
     [(arm, agrees, predicted, expert_end)] = reach
     assert (arm, agrees) == (expert, agree)
     assert predicted.shape == expert_end.shape == (3,) and np.all(np.isfinite(predicted))
     assert split == "val" and colour == spec.target and expert in ("left", "right")
+    [(scene, cube_colour, cube_arm, both_pred, both_expert)] = cubes
+    assert (cube_colour, cube_arm) == (colour, expert)
+    assert both_pred.shape == both_expert.shape == (6,)  # both arms' EE position deltas
+    assert np.allclose(both_expert[:3] if expert == "left" else both_expert[3:], expert_end)

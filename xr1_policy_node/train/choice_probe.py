@@ -18,6 +18,12 @@ It also says whether the first chunk heads for the cube: where the expert's arm 
 chunk's end (its last EE position delta), against the expert's own chunk. A policy that ignores
 where the cube is and reaches for where cubes lie on average scores no better than that mean
 (the "blind" figure), and explains none of the spread (R^2 0).
+
+With bags recorded with `--all-targets` (each scene once per cube), it says whether the first
+chunk heads for the named cube rather than the other one: its chunk-end EE deltas (both arms)
+are nearer the expert's for the named cube than the expert's for the other cube of the same
+scene. Split by whether the two cubes are on one side (the same expert arm for either), where
+the arm alone does not tell the cubes apart.
 """
 
 from __future__ import annotations
@@ -60,10 +66,41 @@ def reach_figures(arms: list[str], predicted: np.ndarray, expert: np.ndarray) ->
     return out
 
 
+def scene_of(source: str) -> str:
+    """The scene a bag of `data record --all-targets` shows: its name less the colour
+    (build/x/demo_020000_red/demo_020000_red_0.mcap -> demo_020000)."""
+    from pathlib import Path
+
+    name = Path(source).parent.name
+    return name.rsplit("_", 1)[0] if name.rsplit("_", 1)[-1] in ("red", "green") else name
+
+
+def cube_figures(rows: list) -> dict[str, tuple[int, int]]:
+    """rows: (scene, colour, expert arm, predicted (k,), expert (k,)) chunk-end EE deltas per
+    first frame. For each scene recorded once per colour: is the prediction for a colour nearer
+    that colour's expert chunk than the other colour's? -> {"same side" | "opposite sides":
+    (nearer the named cube, frames)}."""
+    by_scene: dict[str, dict] = {}
+    for scene, colour, arm, pred, expert in rows:
+        by_scene.setdefault(scene, {})[colour] = (arm, np.asarray(pred), np.asarray(expert))
+    out = {"same side": [0, 0], "opposite sides": [0, 0]}
+    for pair in by_scene.values():
+        if len(pair) != 2:
+            continue
+        (arm_a, pred_a, exp_a), (arm_b, pred_b, exp_b) = pair.values()
+        side = out["same side" if arm_a == arm_b else "opposite sides"]
+        for pred, own, other in ((pred_a, exp_a, exp_b), (pred_b, exp_b, exp_a)):
+            side[0] += int(np.linalg.norm(pred - own) < np.linalg.norm(pred - other))
+            side[1] += 1
+    return {k: (v[0], v[1]) for k, v in out.items()}
+
+
 def probe(checkpoint: str, cache: str | None, val_episodes: int = 8, head: str = "flow",
-          data: list[str] | None = None, reach: list | None = None) -> Counter:
+          data: list[str] | None = None, reach: list | None = None,
+          cubes: list | None = None) -> Counter:
     """Counts of (split, colour, expert arm, agrees); with a list `reach`, appends (expert arm,
-    agrees, predicted and expert chunk-end EE delta of that arm) for every first frame to it."""
+    agrees, predicted and expert chunk-end EE delta of that arm) for every first frame to it;
+    with a list `cubes`, the rows `cube_figures` takes (both arms' deltas)."""
     import torch
 
     from xr1_policy_node.data.dataset import load_cache
@@ -111,6 +148,10 @@ def probe(checkpoint: str, cache: str | None, val_episodes: int = 8, head: str =
         if reach is not None:
             reach.append((expert, agree, chunk[-1, ee_pos[expert]],
                           np.asarray(data.actions[i])[-1, ee_pos[expert]]))
+        if cubes is not None:
+            both = np.r_[ee_pos["left"], ee_pos["right"]]
+            cubes.append((scene_of(data.sources[ep]), colour, expert, chunk[-1, both],
+                          np.asarray(data.actions[i])[-1, both]))
     return counts
 
 
@@ -125,7 +166,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="flow: from zero noise, as xr1-small is served")
     args = ap.parse_args(argv)
     reach: list = []
-    counts = probe(args.checkpoint, args.cache, args.val_episodes, args.head, args.data, reach)
+    cubes: list = []
+    counts = probe(args.checkpoint, args.cache, args.val_episodes, args.head, args.data, reach,
+                   cubes)
     for split in ("train", "val"):
         rows = {k[1:]: v for k, v in counts.items() if k[0] == split}
         if not rows:
@@ -143,6 +186,10 @@ def main(argv: list[str] | None = None) -> int:
     for arm, f in reach_figures(list(arms), np.array(pred), np.array(expert)).items():
         print(f"  {arm:5s} arm, {f['n']} frames: {f['error_mm']:.0f} mm from the expert's "
               f"(blind to the cube: {f['blind_error_mm']:.0f} mm), R^2 {f['r2']:.2f}")
+    for side, (nearer, n) in cube_figures(cubes).items():
+        if n:  # only bags recorded with --all-targets pair up
+            print(f"scenes with the cubes on {side}: the first chunk is nearer the expert's "
+                  f"for the named cube than for the other in {nearer}/{n}")
     return 0
 
 
