@@ -45,6 +45,7 @@ def test_reach_figures_tell_a_reach_for_the_cube_from_a_reach_for_the_mean():
 
 def test_cube_figures_tell_the_named_cube_from_the_other_one_per_side():
     assert scene_of("build/x/demo_020000_red/demo_020000_red_0.mcap") == "demo_020000"
+    assert scene_of("build/x/demo_020000_red") == "demo_020000"  # a bag directory, as read
     assert scene_of("build/x/demo_003000/demo_003000_0.mcap") == "demo_003000"
     red, green = np.array([0.1, 0, 0, 0, 0, 0]), np.array([0.0, 0.1, 0, 0, 0, 0])
     far_red, far_green = np.array([0, 0, 0, 0.1, 0, 0]), np.array([0, 0, 0, 0, 0.1, 0])
@@ -73,6 +74,7 @@ def test_probes_the_first_frame_of_a_bag_that_never_got_to_placed(tiny_demo):
     assert predicted.shape == expert_end.shape == (3,) and np.all(np.isfinite(predicted))
     assert split == "val" and colour == spec.target and expert in ("left", "right")
     [(scene, cube_colour, cube_arm, both_pred, both_expert)] = cubes
+    assert scene == scene_of(str(bag)) and scene != bag.parent.name
     assert (cube_colour, cube_arm) == (colour, expert)
     assert both_pred.shape == both_expert.shape == (6,)  # both arms' EE position deltas
     assert np.allclose(both_expert[:3] if expert == "left" else both_expert[3:], expert_end)

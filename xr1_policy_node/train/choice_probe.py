@@ -68,10 +68,11 @@ def reach_figures(arms: list[str], predicted: np.ndarray, expert: np.ndarray) ->
 
 def scene_of(source: str) -> str:
     """The scene a bag of `data record --all-targets` shows: its name less the colour
-    (build/x/demo_020000_red/demo_020000_red_0.mcap -> demo_020000)."""
+    (build/x/demo_020000_red, or its file demo_020000_red_0.mcap, -> demo_020000)."""
     from pathlib import Path
 
-    name = Path(source).parent.name
+    path = Path(source)
+    name = path.parent.name if path.suffix == ".mcap" else path.name
     return name.rsplit("_", 1)[0] if name.rsplit("_", 1)[-1] in ("red", "green") else name
 
 
