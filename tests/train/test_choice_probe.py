@@ -54,7 +54,7 @@ def test_cube_figures_tell_the_named_cube_from_the_other_one_per_side():
         ("s2", "red", "left", far_green, far_red), ("s2", "green", "right", far_green, far_green),
         ("s3", "red", "left", red, red),  # no pair: not counted
     ]
-    assert cube_figures(rows) == {"same side": (2, 2), "opposite sides": (1, 2)}
+    assert cube_figures(rows) == {"one side": (2, 2), "both sides": (1, 2)}
 
 
 def test_probes_the_first_frame_of_a_bag_that_never_got_to_placed(tiny_demo):

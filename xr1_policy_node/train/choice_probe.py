@@ -79,17 +79,17 @@ def scene_of(source: str) -> str:
 def cube_figures(rows: list) -> dict[str, tuple[int, int]]:
     """rows: (scene, colour, expert arm, predicted (k,), expert (k,)) chunk-end EE deltas per
     first frame. For each scene recorded once per colour: is the prediction for a colour nearer
-    that colour's expert chunk than the other colour's? -> {"same side" | "opposite sides":
+    that colour's expert chunk than the other colour's? -> {"one side" | "both sides":
     (nearer the named cube, frames)}."""
     by_scene: dict[str, dict] = {}
     for scene, colour, arm, pred, expert in rows:
         by_scene.setdefault(scene, {})[colour] = (arm, np.asarray(pred), np.asarray(expert))
-    out = {"same side": [0, 0], "opposite sides": [0, 0]}
+    out = {"one side": [0, 0], "both sides": [0, 0]}
     for pair in by_scene.values():
         if len(pair) != 2:
             continue
         (arm_a, pred_a, exp_a), (arm_b, pred_b, exp_b) = pair.values()
-        side = out["same side" if arm_a == arm_b else "opposite sides"]
+        side = out["one side" if arm_a == arm_b else "both sides"]
         for pred, own, other in ((pred_a, exp_a, exp_b), (pred_b, exp_b, exp_a)):
             side[0] += int(np.linalg.norm(pred - own) < np.linalg.norm(pred - other))
             side[1] += 1
