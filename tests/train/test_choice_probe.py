@@ -6,12 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from xr1_policy_node.data.record import bag_name, scene_of
 from xr1_policy_node.train.choice_probe import (
     cube_figures,
     ee_position_slices,
     moving_arm,
     reach_figures,
-    scene_of,
 )
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -47,6 +47,7 @@ def test_cube_figures_tell_the_named_cube_from_the_other_one_per_side():
     assert scene_of("build/x/demo_020000_red/demo_020000_red_0.mcap") == "demo_020000"
     assert scene_of("build/x/demo_020000_red") == "demo_020000"  # a bag directory, as read
     assert scene_of("build/x/demo_003000/demo_003000_0.mcap") == "demo_003000"
+    assert scene_of(f"build/x/{bag_name(20000, 'green')}") == bag_name(20000)  # the recorder's names
     red, green = np.array([0.1, 0, 0, 0, 0, 0]), np.array([0.0, 0.1, 0, 0, 0, 0])
     far_red, far_green = np.array([0, 0, 0, 0.1, 0, 0]), np.array([0, 0, 0, 0, 0.1, 0])
     rows = [  # one scene on one side, reached right; one on both sides, reached wrong

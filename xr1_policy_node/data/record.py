@@ -317,6 +317,22 @@ def _task_fields(cfg: SimConfig) -> dict[str, float]:
     return {n: getattr(cfg, n) for n in names}
 
 
+def bag_name(seed: int, target: str | None = None) -> str:
+    """A demonstration's bag directory: `demo_<seed>`, or `demo_<seed>_<colour>` for one of a
+    scene's recordings per cube (`--all-targets`)."""
+    return f"demo_{seed:06d}" + (f"_{target}" if target else "")
+
+
+def scene_of(bag: Path | str) -> str:
+    """The scene a bag shows, its `bag_name` less the colour (a bag directory or its .mcap)."""
+    from sim_bridge.task import COLORS
+
+    path = Path(bag)
+    name = path.parent.name if path.suffix == ".mcap" else path.name
+    stem, _, colour = name.rpartition("_")
+    return stem if colour in COLORS else name
+
+
 def record_demos(cfg: SimConfig, seeds: list[int], out_dir: Path | str,
                  options: DemoOptions | None = None, progress: bool = True,
                  all_targets: bool = False) -> list[DemoResult]:
@@ -338,7 +354,7 @@ def record_demos(cfg: SimConfig, seeds: list[int], out_dir: Path | str,
         bar = tqdm(jobs, desc="demos", unit="ep", disable=not progress)
         ok = 0
         for seed, target in bar:
-            path = out_dir / (f"demo_{seed:06d}" + (f"_{target}" if target else ""))
+            path = out_dir / bag_name(seed, target)
             if path.exists():
                 continue
             r = rec.record(seed, path, target)

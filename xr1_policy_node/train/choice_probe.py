@@ -33,6 +33,8 @@ from collections import Counter
 
 import numpy as np
 
+from xr1_policy_node.data.record import scene_of
+
 
 def ee_position_slices(robot_yaml=None) -> dict[str, slice]:
     """Arm -> slice of its EE position delta in the action vector, from the robot's layout."""
@@ -64,16 +66,6 @@ def reach_figures(arms: list[str], predicted: np.ndarray, expert: np.ndarray) ->
                     "blind_error_mm": 1e3 * float(np.median(np.linalg.norm(e - e.mean(0), axis=1))),
                     "r2": float(1 - ((p - e) ** 2).sum() / spread) if spread > 0 else float("nan")}
     return out
-
-
-def scene_of(source: str) -> str:
-    """The scene a bag of `data record --all-targets` shows: its name less the colour
-    (build/x/demo_020000_red, or its file demo_020000_red_0.mcap, -> demo_020000)."""
-    from pathlib import Path
-
-    path = Path(source)
-    name = path.parent.name if path.suffix == ".mcap" else path.name
-    return name.rsplit("_", 1)[0] if name.rsplit("_", 1)[-1] in ("red", "green") else name
 
 
 def cube_figures(rows: list) -> dict[str, tuple[int, int]]:
@@ -126,6 +118,7 @@ def probe(checkpoint: str, cache: str | None, val_episodes: int = 8, head: str =
     model.eval()
     trainer = Trainer(model, Preprocessor(model.cfg, tokenizer), norm)
     ee_pos = ee_position_slices()
+    both = np.r_[ee_pos["left"], ee_pos["right"]]  # both arms' EE position deltas
     n = len(data.instructions)
     counts: Counter = Counter()
     for ep in range(n):
@@ -150,7 +143,6 @@ def probe(checkpoint: str, cache: str | None, val_episodes: int = 8, head: str =
             reach.append((expert, agree, chunk[-1, ee_pos[expert]],
                           np.asarray(data.actions[i])[-1, ee_pos[expert]]))
         if cubes is not None:
-            both = np.r_[ee_pos["left"], ee_pos["right"]]
             cubes.append((scene_of(data.sources[ep]), colour, expert, chunk[-1, both],
                           np.asarray(data.actions[i])[-1, both]))
     return counts
