@@ -93,3 +93,28 @@ def test_vision_label_and_blanked_views(first_frame_cache):
         Bench(bench_config(), cache, None, "flow", aux="red-in-left-wrist")
     with pytest.raises(ValueError, match="unknown views"):
         Bench(bench_config(), cache, None, "classify", blank=("top",))
+
+
+def test_bench_scores_the_named_cube_on_scenes_recorded_once_per_cube(first_frame_cache,
+                                                                       tmp_path):
+    """With --all-targets bags as the unseen set, the flow readout says per scene whether the
+    first chunk heads for the named cube (both colours of one scene: one pair, two frames)."""
+    from conftest import SIM_SMALL
+
+    from sim_bridge.config import load_config
+    from xr1_policy_node.data.record import DemoOptions, record_demos
+    from xr1_policy_node.train.first_frame_bench import Bench, bench_config
+
+    record_demos(load_config(SIM_SMALL), [7], tmp_path, DemoOptions(max_frames=1),
+                 progress=False, all_targets=True)
+    pairs = sorted(str(p) for p in tmp_path.glob("demo_000007_*"))
+    assert len(pairs) == 2
+    cache, _, _ = first_frame_cache
+    bench = Bench(bench_config(init_std=0.05, view_qa=1.0), cache, pairs, "flow", batch_size=2,
+                  where=0.5)
+    [rec] = list(bench.train(steps=1, probe_every=1))
+    assert rec["unseen_first_frames"][1] == 2
+    named = {k: v for k, v in rec.items() if k.startswith("unseen_named_cube_")}
+    assert len(named) == 1, rec  # the scene's two cubes lie on one side or on both
+    [(nearer, n)] = named.values()
+    assert n == 2 and 0 <= nearer <= 2

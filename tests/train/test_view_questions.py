@@ -12,6 +12,8 @@ from xr1_policy_node.data.view_questions import (
     WHERE_ANSWERS,
     answer,
     colour_pixels,
+    named_colour,
+    target_question,
     view_question,
     view_questions,
     visible_cubes,
@@ -78,6 +80,53 @@ def test_a_share_of_the_questions_asks_where():
         view_questions([images], np.random.default_rng(0), where=1.5)
 
 
+def test_target_questions_give_the_task_and_ask_where_its_cube_is():
+    from xr1_policy_node.model.prompt import TASK_LINE
+
+    assert named_colour("put the red cube in the bin") == "red"
+    assert named_colour("Place the green block into the bin.") == "green"
+    assert named_colour("put the cube in the bin") is None  # no colour: no target question
+    assert named_colour("put the red and the green cube in the bin") is None
+    images = {"ego": view(RED, GREEN), "left_wrist": view(GREEN), "right_wrist": view()}
+    q, a = target_question(images, "ego", "put the green cube in the bin")
+    assert q.startswith(TASK_LINE + "put the green cube in the bin\n")
+    assert a == where_answer(images["ego"], "green") != where_answer(images["ego"], "red")
+    assert target_question(images, "left_wrist", "put the red cube in the bin")[1] == NOT_IN_VIEW
+    assert target_question(images, "ego", "put it in the bin") is None
+    # a share of them; an instruction without a colour gets another question
+    instr = ["put the red cube in the bin", "put it in the bin"] * 20
+    qa = view_questions([images] * 40, np.random.default_rng(0), target=1.0, instructions=instr)
+    assert all(q.startswith(TASK_LINE) for q, _ in qa[::2])
+    assert not any(q.startswith(TASK_LINE) for q, _ in qa[1::2])
+    assert view_questions([images] * 40, np.random.default_rng(0), target=0.0,
+                          instructions=instr) == view_questions([images] * 40,
+                                                                np.random.default_rng(0))
+    with pytest.raises(ValueError, match="instruction"):
+        view_questions([images], np.random.default_rng(0), target=0.5)
+    with pytest.raises(ValueError, match="target"):
+        view_questions([images], np.random.default_rng(0), target=2.0, instructions=["x"])
+
+
+def test_a_target_question_shares_the_action_prompt_up_to_the_instructions_end():
+    # Under causal attention those tokens' keys and values are then the ones the DiT reads.
+    from xr1_policy_node.model.prompt import TASK_LINE, Preprocessor, load_tokenizer
+    from xr1_policy_node.train.preset import small_config
+
+    cfg = small_config()
+    pre = Preprocessor(cfg, load_tokenizer())
+    side = int(round(cfg.max_pixels ** 0.5))
+    images = {cam: np.full((side, side, 3), TABLE, np.uint8) for cam in cfg.cameras}
+    images["ego"][10:20, 10:20] = RED
+    instruction = "put the red cube in the bin"
+    action_ids = pre.sample(images, instruction)[0]
+    q, a = target_question(images, "ego", instruction)
+    inputs, labels = pre.question_batch([(images, q, a)])
+    question_ids = inputs.input_ids[0].tolist()
+    n = len(pre._text(pre._views_text(images) + f"\n{TASK_LINE}{instruction}"))
+    assert question_ids[:n] == action_ids[:n]
+    assert question_ids[n] != action_ids[n]  # then the question, then " /no_cot"
+
+
 def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="colour"):
         colour_pixels(view(), "blue")
@@ -108,3 +157,9 @@ def test_sample_batch_carries_questions_only_when_asked(tiny_demo):
     for obs, (q, a) in zip(batch.observations, batch.questions, strict=True):
         cam = next(c for c in ("ego", "left_wrist", "right_wrist") if c.replace("_", " ") in q)
         assert a == where_answer(obs.images[cam], "red" if "red" in q else "green")
+    # target questions: the instruction's own cube
+    batch = sample_batch(d, idx, np.random.default_rng(0), target=1.0)
+    for obs, instr, (q, a) in zip(batch.observations, batch.instructions, batch.questions,
+                                  strict=True):
+        cam = next(c for c in ("ego", "left_wrist", "right_wrist") if c.replace("_", " ") in q)
+        assert instr in q and a == where_answer(obs.images[cam], named_colour(instr))

@@ -11,6 +11,13 @@ binding"). The answers come from the pixels by a colour rule, so any recording c
 cube?" - "row 2, column 3" (the cell of a GRID x GRID split of the view that holds the colour's
 pixels' centroid). The reach needs the named cube's place, and the action loss alone taught
 the full-task policy to reach for where cubes are on average (checkpoints/README.md).
+
+"Target" questions ask where a view shows the cube the task names: the action prompt's task
+line and instruction, then "Where does the ego camera see that cube?". With both cubes on one
+side the arm is the same for either, and the first chunk picked between them at chance
+(checkpoints/README.md): this asks for exactly that binding of the word to a place, with a
+classification loss. Under causal attention the tokens up to the instruction's end are the
+action prompt's own, the ones the DiT reads.
 """
 
 from __future__ import annotations
@@ -18,6 +25,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+
+from xr1_policy_node.model.prompt import TASK_LINE
 
 # The cubes' RGB in sim_bridge/assets/pick_place.xml: red (0.85, 0.1, 0.1), green (0.1, 0.75,
 # 0.2). Nothing else in the scene has a channel this far above the other two.
@@ -95,15 +104,46 @@ def where_question(images: Mapping[str, np.ndarray], view: str, colour: str) -> 
             where_answer(images[view], colour))
 
 
+def named_colour(instruction: str) -> str | None:
+    """The one cube colour an instruction names, or None (none, or more than one)."""
+    words = set(instruction.lower().replace(".", " ").replace(",", " ").split())
+    named = [c for c in CUBE_CHANNELS if c in words]
+    return named[0] if len(named) == 1 else None
+
+
+def target_question(images: Mapping[str, np.ndarray], view: str, instruction: str
+                    ) -> tuple[str, str] | None:
+    """(question, answer): where one view shows the cube the instruction names; None when the
+    instruction names no single cube colour."""
+    if view not in CAMERA_NAMES:
+        raise ValueError(f"no camera {view!r}; cameras: {sorted(CAMERA_NAMES)}")
+    colour = named_colour(instruction)
+    if colour is None:
+        return None
+    return (f"{TASK_LINE}{instruction}\nWhere does {CAMERA_NAMES[view]} see that cube?",
+            where_answer(images[view], colour))
+
+
 def view_questions(images: Sequence[Mapping[str, np.ndarray]], rng: np.random.Generator,
-                   where: float = 0.0) -> list[tuple[str, str]]:
-    """One question per observation: with probability `where`, where a view drawn at random
-    shows a cube drawn at random; otherwise which cubes a wrist view drawn at random shows."""
-    if not 0.0 <= where <= 1.0:
-        raise ValueError(f"where must be a probability in [0, 1], got {where}")
+                   where: float = 0.0, target: float = 0.0,
+                   instructions: Sequence[str] | None = None) -> list[tuple[str, str]]:
+    """One question per observation: with probability `target`, where a view drawn at random
+    shows the cube its instruction names; else with probability `where`, where a view drawn at
+    random shows a cube drawn at random; otherwise which cubes a wrist view drawn at random
+    shows."""
+    for name, p in (("where", where), ("target", target)):
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"{name} must be a probability in [0, 1], got {p}")
+    if target > 0 and (instructions is None or len(instructions) != len(images)):
+        raise ValueError("target questions need one instruction per observation")
     views, cameras, colours = sorted(QUESTIONS), sorted(CAMERA_NAMES), sorted(CUBE_CHANNELS)
     out = []
-    for im in images:
+    for k, im in enumerate(images):
+        if target > 0 and rng.random() < target:  # (target 0 keeps the draws of before)
+            qa = target_question(im, cameras[int(rng.integers(len(cameras)))], instructions[k])
+            if qa is not None:
+                out.append(qa)
+                continue
         if where > 0 and rng.random() < where:  # (where 0 keeps the draws of before)
             out.append(where_question(im, cameras[int(rng.integers(len(cameras)))],
                                       colours[int(rng.integers(len(colours)))]))

@@ -164,6 +164,9 @@ class XR1Config:
     # training: the share of those questions that ask where a view shows a cube (the cell of a
     # 8 x 8 split), not which cubes a wrist view shows; 0: none
     view_qa_where: float = 0.0
+    # training: the share of those questions that ask, after the task line and instruction,
+    # where a view shows the cube the instruction names (data/view_questions.py); 0: none
+    view_qa_target: float = 0.0
     # "paper": L_flow + L_regression + ntp_weight L_NTP (eq. 1); "release": the released
     # trainer's 0.5 weighted MSE + fft_weight FFT loss + 0.5 WTA + 0.5 score (model/train.py)
     loss: str = "paper"
@@ -194,8 +197,9 @@ class XR1Config:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{name} must be finite and >= 0, got {v}")
-        if not 0.0 <= self.view_qa_where <= 1.0:
-            raise ConfigError(f"view_qa_where must be in [0, 1], got {self.view_qa_where}")
+        for name in ("view_qa_where", "view_qa_target"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if self.state_norm not in ("quantile", "release"):
             raise ConfigError(f"state_norm {self.state_norm!r} not in ['quantile', 'release']")
         if self.dtype not in DTYPES:

@@ -24,6 +24,9 @@ from transformers.models.qwen2_vl.image_processing_pil_qwen2_vl import (
 
 from .config import XR1Config
 
+# the line before the instruction; a view question may start with it and the instruction, so
+# that its tokens up to the instruction's end are the action prompt's (data/view_questions.py)
+TASK_LINE = "Generate robot actions for the task:\n"
 VIEW_TITLES: dict[str, str] = {
     "ego": "Ego View",
     "left_wrist": "Left-Wrist View",
@@ -145,7 +148,7 @@ class Preprocessor:
     def render(self, images: Mapping[str, np.ndarray], instruction: str) -> str:
         """The chat-template text, each image already expanded to its placeholder tokens."""
         return (self._views_text(images)
-                + f"\nGenerate robot actions for the task:\n{instruction} /no_cot<|im_end|>\n"
+                + f"\n{TASK_LINE}{instruction} /no_cot<|im_end|>\n"
                 "<|im_start|>assistant\n<cot></cot><|im_end|>\n")
 
     def sample(self, images: Mapping[str, np.ndarray], instruction: str) -> tuple[list[int], list[np.ndarray]]:

@@ -148,6 +148,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--view-qa-where", type=float, default=None, metavar="P",
                    help="the share P of those questions that ask where a camera sees a cube "
                         "(XR1Config.view_qa_where; default: the init checkpoint's)")
+    p.add_argument("--view-qa-target", type=float, default=None, metavar="P",
+                   help="the share P of those questions that give the task and ask where a "
+                        "camera sees its cube (XR1Config.view_qa_target; default: the init "
+                        "checkpoint's)")
     p.add_argument("--loss", choices=("paper", "release"), default=None,
                    help="the paper's flow MSE or the release's weighted MSE + FFT-over-time terms "
                         "(XR1Config.loss; default: the init checkpoint's)")
@@ -180,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
                                    ("prefix_ease_steps", args.prefix_ease),
                                    ("view_qa_weight", args.view_qa),
                                    ("view_qa_where", args.view_qa_where),
+                                   ("view_qa_target", args.view_qa_target),
                                    ("loss", args.loss)) if v is not None}
     if overrides:
         init = _with_config(init, out / "init_overrides", **overrides)

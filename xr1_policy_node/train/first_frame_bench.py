@@ -12,7 +12,12 @@ DiT. `--init-std`, `--vlm-width` and `--rope-theta` change the preset for one ru
 Two probes split the VLM's problem (classify only): `--label red-in-left-wrist` asks whether the
 left wrist view shows red pixels, which needs no word; `--blank VIEW ...` shows those views black.
 `--aux red-in-left-wrist` trains a second head on that word-free target alongside the arm;
-`--view-qa W` (flow) co-trains the policy's VLM on questions about its wrist views instead.
+`--view-qa W` (flow) co-trains the policy's VLM on questions about its wrist views instead,
+`--view-qa-where P` asking where a camera sees a cube in a share P of them, `--view-qa-target P`
+where it sees the instruction's cube. With unseen bags
+recorded with `--all-targets` (each scene once per cube), the flow readout also says whether
+the first chunk heads for the named cube or the other one (choice_probe.cube_figures), split by
+the cubes lying on one side or both.
 Figures are printed every `--probe-every` steps (JSON lines), never asserted.
 """
 
@@ -54,7 +59,8 @@ class Bench:
 
     def __init__(self, cfg, cache: str, unseen: list[str] | None, readout: str, seed: int = 0,
                  lr: float = 1e-3, batch_size: int = 16, probe_n: int = 200,
-                 label: str = "arm", blank: tuple[str, ...] = (), aux: str = "") -> None:
+                 label: str = "arm", blank: tuple[str, ...] = (), aux: str = "",
+                 where: float = 0.0, target: float = 0.0) -> None:
         import torch
 
         from xr1_policy_node.data.dataset import arrays_from_bags, load_cache, norm_stats
@@ -75,6 +81,7 @@ class Bench:
         if unknown := set(blank) - set(cfg.cameras):
             raise ValueError(f"unknown views to blank: {sorted(unknown)}; views: {cfg.cameras}")
         self.label, self.blank, self.aux = label, tuple(blank), aux
+        self.where, self.target = where, target
         torch.set_num_threads(1)
         torch.manual_seed(seed)
         self.cfg, self.readout, self.lr, self.batch_size = cfg, readout, lr, batch_size
@@ -93,6 +100,7 @@ class Bench:
         self.trainer = Trainer(self.model, Preprocessor(cfg, load_tokenizer()), norm, lr=lr,
                                seed=seed)
         self.ee_pos = ee_position_slices()
+        self.both = np.r_[self.ee_pos["left"], self.ee_pos["right"]]  # both arms' EE deltas
         if readout == "classify":
             width = cfg.vlm["text_config"]["hidden_size"]
             self.head = torch.nn.Linear(width, 2)
@@ -107,7 +115,7 @@ class Bench:
         from .loop import sample_batch
 
         qa = self.rng if self.cfg.view_qa_weight > 0 and d is self.data else None
-        batch = sample_batch(d, idx, qa)
+        batch = sample_batch(d, idx, qa, self.where, self.target)
         for obs in batch.observations:
             for view in self.blank:
                 obs.images[view] = np.zeros_like(obs.images[view])
@@ -161,9 +169,12 @@ class Bench:
         self.opt.step()
         return out
 
-    def probe(self, d) -> tuple[int, int]:
-        """(first frames whose arm agrees with the expert's, first frames probed)."""
+    def probe(self, d, cubes: list | None = None) -> tuple[int, int]:
+        """(first frames whose arm agrees with the expert's, first frames probed); with a list
+        `cubes` (flow only), the rows choice_probe.cube_figures takes are appended to it."""
         import torch
+
+        from xr1_policy_node.data.record import scene_of
 
         from .choice_probe import moving_arm
 
@@ -181,11 +192,21 @@ class Bench:
                     chunk, _ = self.model.sample(inputs, state, noise)
                     acts = self.trainer.norm.denormalise_actions(chunk.numpy())
                     pred = np.array([moving_arm(a, self.ee_pos) == "left" for a in acts])
+                    if cubes is not None:
+                        for i, a in zip(part, acts, strict=True):
+                            ep = int(d.episode[i])
+                            colour = next((w for w in d.instructions[ep].split()
+                                           if w in ("red", "green")), "?")
+                            expert = moving_arm(d.actions[i], self.ee_pos)
+                            cubes.append((scene_of(d.sources[ep]), colour, expert,
+                                          a[-1, self.both], np.asarray(d.actions[i])[-1, self.both]))
                 ok += int((pred == self._left(d, part)).sum())
         self.model.train()
         return ok, n
 
     def train(self, steps: int, probe_every: int):
+        from .choice_probe import cube_figures
+
         t0 = time.monotonic()
         for step in range(1, steps + 1):
             losses = self.step(step, steps)
@@ -194,7 +215,11 @@ class Bench:
                        "train_first_frames": self.probe(self.data),
                        "minutes": round((time.monotonic() - t0) / 60, 1)}
                 if self.unseen is not None:
-                    rec["unseen_first_frames"] = self.probe(self.unseen)
+                    cubes: list | None = [] if self.readout == "flow" else None
+                    rec["unseen_first_frames"] = self.probe(self.unseen, cubes)
+                    for side, (nearer, n) in cube_figures(cubes or []).items():
+                        if n:  # only bags recorded with --all-targets pair up
+                            rec[f"unseen_named_cube_{side.replace(' ', '_')}"] = (nearer, n)
                 yield rec
 
 
@@ -226,12 +251,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--blank", nargs="*", default=[], help="views shown black (ablation)")
     ap.add_argument("--view-qa", type=float, default=0.0, metavar="WEIGHT",
                     help="flow: co-train on questions about the wrist views at this weight")
+    ap.add_argument("--view-qa-where", type=float, default=0.0, metavar="P",
+                    help="with --view-qa: the share of questions asking where a camera sees a cube")
+    ap.add_argument("--view-qa-target", type=float, default=0.0, metavar="P",
+                    help="with --view-qa: the share asking where a camera sees the task's cube")
     ap.add_argument("--aux", choices=LABELS[1:], default="",
                     help="classify: a second head on this word-free target, trained alongside")
     a = ap.parse_args(argv)
     cfg = bench_config(a.init_std, a.vlm_width, a.rope_theta, a.image_side, a.view_qa)
     bench = Bench(cfg, a.cache, a.unseen, a.readout, a.seed, a.lr, probe_n=a.probe_n,
-                  label=a.label, blank=tuple(a.blank), aux=a.aux)
+                  label=a.label, blank=tuple(a.blank), aux=a.aux, where=a.view_qa_where,
+                  target=a.view_qa_target)
     for rec in bench.train(a.steps, a.probe_every):
         print(json.dumps(rec), flush=True)
     return 0

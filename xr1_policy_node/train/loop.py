@@ -77,15 +77,17 @@ def draw_probabilities(episode: np.ndarray, early_frames: int, weight: float) ->
 
 
 def sample_batch(d: SampleArrays, idx: np.ndarray, questions: np.random.Generator | None = None,
-                 where: float = 0.0) -> TrainBatch:
+                 where: float = 0.0, target: float = 0.0) -> TrainBatch:
     """The TrainBatch of samples `idx` of a dataset (views, state, instruction, actions, mask,
-    executing chunks; with a generator, a question about a view of each, a share `where` of
-    them asking where a cube is)."""
+    executing chunks; with a generator, a question about a view of each, a share `target` of
+    them asking where the instruction's cube is, a share `where` of the rest where a cube is)."""
     obs = [Observation({cam: np.asarray(d.images[cam][i]) for cam in d.images}, d.states[i])
            for i in idx]
-    qa = None if questions is None else view_questions([o.images for o in obs], questions, where)
+    instructions = [d.instructions[d.episode[i]] for i in idx]
+    qa = None if questions is None else view_questions([o.images for o in obs], questions, where,
+                                                       target, instructions)
     choices = None if qa is None else ANSWERS
-    return TrainBatch(obs, [d.instructions[d.episode[i]] for i in idx], d.actions[idx],
+    return TrainBatch(obs, instructions, d.actions[idx],
                       np.repeat(d.action_mask[None], len(idx), 0),
                       committed=None if d.committed is None else np.asarray(d.committed[idx]),
                       questions=qa, answer_choices=choices)
@@ -131,7 +133,7 @@ class FineTuner:
     def batch(self, idx: np.ndarray) -> TrainBatch:
         cfg = self.model.cfg
         qa = self.sampler if cfg.view_qa_weight > 0 else None
-        return sample_batch(self.data, idx, qa, cfg.view_qa_where)
+        return sample_batch(self.data, idx, qa, cfg.view_qa_where, cfg.view_qa_target)
 
     # --- checkpoints ---------------------------------------------------------------------
     def save(self, name: str = "last") -> Path:
