@@ -97,6 +97,7 @@ def probe(checkpoint: str, cache: str | None, val_episodes: int = 8, head: str =
     import torch
 
     from xr1_policy_node.data.dataset import load_cache
+    from xr1_policy_node.data.view_questions import named_colour
     from xr1_policy_node.model.checkpoint import load_checkpoint
     from xr1_policy_node.model.choice import ChoiceHead
     from xr1_policy_node.model.observation import Observation
@@ -135,7 +136,7 @@ def probe(checkpoint: str, cache: str | None, val_episodes: int = 8, head: str =
                 pred, _ = model.sample(inputs, state, noise)
         expert = moving_arm(data.actions[i], ee_pos)
         split = "val" if ep >= n - val_episodes else "train"
-        colour = next((w for w in data.instructions[ep].split() if w in ("red", "green")), "?")
+        colour = named_colour(data.instructions[ep]) or "?"
         chunk = norm.denormalise_actions(pred.numpy())[0]
         agree = moving_arm(chunk, ee_pos) == expert
         counts[(split, colour, expert, agree)] += 1

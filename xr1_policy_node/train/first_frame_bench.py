@@ -175,6 +175,7 @@ class Bench:
         import torch
 
         from xr1_policy_node.data.record import scene_of
+        from xr1_policy_node.data.view_questions import named_colour
 
         from .choice_probe import moving_arm
 
@@ -195,8 +196,7 @@ class Bench:
                     if cubes is not None:
                         for i, a in zip(part, acts, strict=True):
                             ep = int(d.episode[i])
-                            colour = next((w for w in d.instructions[ep].split()
-                                           if w in ("red", "green")), "?")
+                            colour = named_colour(d.instructions[ep]) or "?"
                             expert = moving_arm(d.actions[i], self.ee_pos)
                             cubes.append((scene_of(d.sources[ep]), colour, expert,
                                           a[-1, self.both], np.asarray(d.actions[i])[-1, self.both]))
