@@ -108,11 +108,12 @@ def own_node_name(verb: str) -> str:
     return f"_xr1_cli_{verb}_{os.getpid()}"
 
 
-def settled(probe: Callable[[], T | None], timeout: float, settle: float = 0.3) -> T | None:
+def settled(probe: Callable[[], T | None], timeout: float, settle: float = 0.3,
+            complete: Callable[[T], bool] = lambda value: True) -> T | None:
     """Poll the ROS graph (filled by the middleware's discovery threads) until `probe()` gives
-    a value other than None that stays the same for `settle` seconds, or `timeout` passes;
-    returns the last value (None: never seen). A node's endpoints are discovered one after
-    another, so the first sighting alone can be incomplete."""
+    a value other than None that stays the same for `settle` seconds and is `complete`, or
+    `timeout` passes; returns the last value (None: never seen). A node's endpoints are
+    discovered one after another, so the first sighting alone can be incomplete."""
     deadline = time.monotonic() + timeout
     last: T | None = None
     since = time.monotonic()
@@ -121,7 +122,7 @@ def settled(probe: Callable[[], T | None], timeout: float, settle: float = 0.3) 
         now = time.monotonic()
         if value != last:
             last, since = value, now
-        if last is not None and now - since >= settle:
+        if last is not None and now - since >= settle and complete(last):
             return last
         if now > deadline:
             return last

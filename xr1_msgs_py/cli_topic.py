@@ -244,6 +244,9 @@ def run_type(cli: CliNode, args: argparse.Namespace) -> int:
     return 0
 
 
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"  # rmw's placeholder for a node not yet discovered
+
+
 def run_info(cli: CliNode, args: argparse.Namespace) -> int:
     node = cli.node
     topic = full_name(args.topic_name)
@@ -256,7 +259,10 @@ def run_info(cli: CliNode, args: argparse.Namespace) -> int:
         subs = node.get_subscriptions_info_by_topic(topic)
         return tuple(types), tuple(map(str, pubs)), tuple(map(str, subs))
 
-    found = settled(snapshot, args.spin_time, settle=0.5)
+    # The middleware can list an endpoint before the owning node's name reaches it (that comes
+    # on a topic of its own), and then names it _NODE_NAME_UNKNOWN_: wait for the name too.
+    found = settled(snapshot, args.spin_time, settle=0.5,
+                    complete=lambda found: UNKNOWN_NODE not in "".join(found[1] + found[2]))
     if found is None:
         raise CliError(f"Unknown topic '{topic}'")
     types, pubs, subs = found
