@@ -145,19 +145,35 @@ def test_failed_episode_skipped_and_nothing_usable_is_an_error(tiny_demo, tmp_pa
         read_demos([tmp_path])
 
 
-def test_image_side_sets_the_views_size_of_the_small_preset_only(tmp_path):
-    """--image-side 128: 16 tokens per view instead of 4; a checkpoint init keeps its own."""
-    import pytest
+def test_image_side_sets_the_views_size_of_the_preset_and_of_a_checkpoint_init(tmp_path):
+    """--image-side 128: 16 tokens per view instead of 4. A checkpoint init is copied with its
+    config's sizes changed and its weights untouched; without the flag it keeps its own."""
+    import json
+    from pathlib import Path
 
     from xr1_policy_node.data.dataset import input_size
+    from xr1_policy_node.model.checkpoint import load_config
     from xr1_policy_node.train.__main__ import _config_for
     from xr1_policy_node.train.preset import small_config
 
     assert input_size(small_config(), 224, 224) == (64, 64)
     cfg, _ = _config_for("xr1-small", 0, tmp_path, image_side=128)
     assert input_size(cfg, 224, 224) == (128, 128)
-    with pytest.raises(SystemExit, match="image-side"):
-        _config_for(str(tmp_path / "some_checkpoint"), 0, tmp_path, image_side=128)
+
+    committed = Path(__file__).resolve().parents[2] / "checkpoints" / "xr1-small"
+    cfg, make_init = _config_for(str(committed), 0, tmp_path / "run", image_side=128)
+    assert input_size(cfg, 224, 224) == (128, 128)
+    init = make_init(None)
+    assert init == tmp_path / "run" / "init"
+    assert input_size(load_config(init), 224, 224) == (128, 128)
+    assert (init / "model.safetensors").read_bytes() == (committed / "model.safetensors").read_bytes()
+    mine, theirs = (json.loads((d / "config.json").read_text())["config"] for d in (init, committed))
+    assert {k for k in mine if mine[k] != theirs[k]} == {"max_pixels"}  # min_pixels 1024 fits
+    assert input_size(load_config(committed), 224, 224) == (64, 64)  # the source is untouched
+    cfg, make_init = _config_for(str(committed), 0, tmp_path / "plain")
+    assert input_size(cfg, 224, 224) == (64, 64) and make_init(None) == committed
+    with pytest.raises(SystemExit, match="multiple of 32"):
+        _config_for(str(committed), 0, tmp_path, image_side=100)
 
 
 def test_small_preset_draws_its_vlm_weights_at_the_scale_of_its_width():

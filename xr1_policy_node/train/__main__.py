@@ -11,6 +11,7 @@ Outputs: DIR/last (resumable checkpoint), DIR/loss.png, DIR/history.json, and --
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shutil
 import sys
@@ -25,15 +26,12 @@ POLICY_FILES = ("config.json", "model.safetensors", "norm_stats.safetensors", "t
 
 def _config_for(init: str, seed: int, out: Path, tokenizer: str = "qwen3", image_side: int = 0):
     """(model config, a function making the init checkpoint once the instructions are known).
-    image_side (xr1-small only; 0: the preset's): the views' size."""
+    image_side (0: the preset's or the checkpoint's own): the views' size."""
     from xr1_policy_node.model.checkpoint import init_checkpoint, load_config
     from xr1_policy_node.model.presets import PRESETS, get_preset
 
     from .preset import IMAGE_SIDE, PRESET_NAME, init_small_checkpoint, small_config
 
-    if image_side and init != PRESET_NAME:
-        raise SystemExit(f"--image-side applies to --init {PRESET_NAME} only (a checkpoint "
-                         "keeps the image size it was trained with)")
     if init == PRESET_NAME:
         side = image_side or IMAGE_SIDE
         cfg = small_config(None if tokenizer == "qwen3" else 1, side)  # sizes only: the data's key
@@ -42,7 +40,17 @@ def _config_for(init: str, seed: int, out: Path, tokenizer: str = "qwen3", image
         cfg = get_preset(init)
         return cfg, lambda instr: init_checkpoint(cfg, seed, out / "init")
     path = Path(init)
-    return load_config(path), lambda instr: path
+    cfg = load_config(path)
+    if not image_side:
+        return cfg, lambda instr: path
+    # The ViT's patches and the 2x2 merge take any multiple of 32: a checkpoint can be
+    # fine-tuned at another view size, from a copy whose config says so.
+    if image_side % 32:
+        raise SystemExit(f"--image-side {image_side}: a multiple of 32, please")
+    sizes = {"max_pixels": image_side * image_side,
+             "min_pixels": min(cfg.min_pixels, image_side * image_side)}
+    cfg = dataclasses.replace(cfg, **sizes)
+    return cfg, lambda instr: _with_config(path, out / "init", **sizes)
 
 
 def load_data(args: argparse.Namespace, cfg):
@@ -93,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="xr1-small's tokenizer: Qwen3's own (no unknown words) or the earlier "
                         "word-level vocabulary of the data's instructions")
     p.add_argument("--image-side", type=int, default=0,
-                   help="xr1-small's view size in pixels, a multiple of 32 (0: the preset's 64)")
+                   help="the views' size in pixels, a multiple of 32 (0: the preset's 64, or "
+                        "the init checkpoint's own)")
     p.add_argument("--out", required=True, help="training directory (resumes when it has last/)")
     p.add_argument("--export", default=None, help="copy the final policy checkpoint here")
     p.add_argument("--export-noise-scale", type=float, default=None,
