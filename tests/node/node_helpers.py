@@ -31,10 +31,11 @@ def node_args(*extra: str) -> list[str]:
     return [PY, "-m", "xr1_policy_node", "--config", "config/node.yaml", *extra]
 
 
-def publish_cli(topic: str, type_: str, yaml_value: str, timeout: float = 60.0) -> None:
-    """`python -m xr1_msgs_py topic pub ... --once` (waits for a subscriber)."""
+def publish_cli(topic: str, type_: str, yaml_value: str, timeout: float = 60.0,
+                subscribers: int = 1) -> None:
+    """`python -m xr1_msgs_py topic pub ... --once -w N` (waits for N matching subscribers)."""
     subprocess.run([PY, "-m", "xr1_msgs_py", "topic", "pub", topic, type_, yaml_value,
-                    "--once"], cwd=ROOT, check=True, timeout=timeout)
+                    "--once", "-w", str(subscribers)], cwd=ROOT, check=True, timeout=timeout)
 
 
 def wait_until(pred, timeout: float, what: str, period: float = 0.05):

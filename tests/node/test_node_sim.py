@@ -225,11 +225,17 @@ def test_split_deployment_inference_node_and_executor_node(procs, probe, tiny_ch
     executor = procs("executor", node_args("--role", "executor"))
     probe.wait_status(lambda s: s.commands_published > 0, 120, "executor publishing")
     # `pub --once` sends as soon as one subscriber matches: the executor's may match before
-    # the inference node's, whose copy is then lost (a once-only race seen in CI). Wait for it.
-    wait_until(lambda: any(i.node_name == "xr1_policy_inference" for i in
-                           probe.node.get_subscriptions_info_by_topic("/instruction")),
-               120, "the inference node subscribed to /instruction")
-    publish_cli("/instruction", "std_msgs/msg/String", "{data: 'pick up the red cube'}")
+    # the inference node's, whose copy is then lost (a once-only race seen in CI, twice).
+    # Wait until the graph has the inference node's subscription, then make the publisher
+    # itself wait until it matches every subscription the graph shows.
+    def subscriptions_with_the_inference_node():
+        infos = probe.node.get_subscriptions_info_by_topic("/instruction")
+        return infos if any(i.node_name == "xr1_policy_inference" for i in infos) else None
+
+    subs = wait_until(subscriptions_with_the_inference_node, 120,
+                      "the inference node subscribed to /instruction")
+    publish_cli("/instruction", "std_msgs/msg/String", "{data: 'pick up the red cube'}",
+                subscribers=len(subs))
     s = probe.wait_status(lambda s: s.chunks_received >= 3 and s.mode_name in (
         "RUNNING", "DEGRADED"), 180, "executor running chunks from the inference node")
     t0 = time.monotonic()
