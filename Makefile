@@ -58,29 +58,40 @@ train-small: setup  ## record 240 Markov-expert demos of the two-slot task (2 pr
 # The full task's recipe (checkpoints/README.md, "Seeing before binding"): config/sim.yaml's
 # randomisation, from the committed checkpoint, every stage co-trained on questions about the
 # wrist views (--view-qa 1) and keeping its norm stats. Not the committed checkpoint yet.
-train-full: setup  ## record 240 full-task demos + 2000 paired first frames, train three stages from checkpoints/xr1-small (about 120 min) -> build/xr1-small-full
+train-full: setup  ## record 240 full-task demos + 2000 paired first frames, train from checkpoints/xr1-small (about 200 min) -> build/xr1-small-full
 	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_train.yaml --seeds 3000:3240 \
 	  --noise 0.01 --workers 2 --out build/demos_full
 	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_train_first_frames.yaml \
 	  --seeds 20000:21000 --all-targets --max-frames 1 --workers 2 --out build/ff_pairs
-	# stage 1, the skill: reach a cube anywhere; the questions teach the views' colours
-	$(PY) -m xr1_policy_node.train --data build/demos_full --init checkpoints/xr1-small --norm-from-init \
+	# stage 0, the decision first: 6000 steps of paired first frames alone (1000 + 2000 + 3000,
+	# each with its own schedule, as measured in session 21); the questions name the task's cube
+	$(PY) -m xr1_policy_node.train $(FF_DECISION) --init checkpoints/xr1-small --out build/train_full/run_ff1 \
+	  --steps 1000 --seed 0
+	$(PY) -m xr1_policy_node.train $(FF_DECISION) --init build/train_full/run_ff1/last --out build/train_full/run_ff2 \
+	  --steps 2000 --seed 1
+	$(PY) -m xr1_policy_node.train $(FF_DECISION) --init build/train_full/run_ff2/last --out build/train_full/run_ff3 \
+	  --steps 3000 --seed 2 --threads 2
+	# stage 1, the skill: reach a cube anywhere, from the decision stage's weights
+	$(PY) -m xr1_policy_node.train --data build/demos_full --init build/train_full/run_ff3/last --norm-from-init \
 	  --out build/train_full/run_skill --cache build/train_full/cache_full --steps 6000 --batch-size 16 \
 	  --lr 5e-4 --seed 0 --ckpt-every 500 --val-every 500 --val-episodes 8 --keep-every 2000 \
-	  --early-frames 8 --early-weight 6 --freeze-embeddings --view-qa 1
-	# stage 2, the decision: first frames (the demos' and the paired scenes') drawn 1500x
-	$(PY) -m xr1_policy_node.train --data build/demos_full build/ff_pairs --include-failed --min-samples 1 \
-	  --norm-from-init --init build/train_full/run_skill/last --out build/train_full/run_decision \
-	  --cache build/train_full/cache_decision --steps 1000 --batch-size 16 --lr 3e-4 --seed 0 \
-	  --ckpt-every 500 --val-every 500 --val-episodes 8 --early-frames 1 --early-weight 1500 \
-	  --freeze-embeddings --view-qa 1
-	# stage 3, the skill back; half the questions ask where a camera sees a cube
+	  --early-frames 8 --early-weight 6 --freeze-embeddings $(QUESTIONS)
+	# stage 2, the decision again: the skill stage loses part of it (probe: 205 -> 172 / 310)
+	$(PY) -m xr1_policy_node.train $(FF_DECISION) --init build/train_full/run_skill/last \
+	  --out build/train_full/run_decision_long --steps 3000 --seed 0
+	# stage 3, the skill back
 	$(PY) -m xr1_policy_node.train --data build/demos_full --norm-from-init \
-	  --init build/train_full/run_decision/last --out build/train_full/run_polish_where \
+	  --init build/train_full/run_decision_long/last --out build/train_full/run_polish_long \
 	  --cache build/train_full/cache_full --steps 1500 --batch-size 16 --lr 3e-4 --seed 0 \
 	  --ckpt-every 500 --val-every 500 --val-episodes 8 --early-frames 8 --early-weight 6 \
-	  --freeze-embeddings --view-qa 1 --view-qa-where 0.5 --export build/xr1-small-full \
-	  --export-noise-scale 1
+	  --freeze-embeddings $(QUESTIONS) --export build/xr1-small-full --export-noise-scale 1
+
+# the view questions of every full-task stage: which cube, where, and where the named one is
+QUESTIONS = --view-qa 1 --view-qa-where 0.5 --view-qa-target 0.6
+# a decision stage: each paired scene's first frame drawn 1500x, lr 3e-4, the init's norm stats
+FF_DECISION = --data build/ff_pairs --include-failed --min-samples 1 --norm-from-init \
+	  --cache build/train_full/cache_ff --batch-size 16 --lr 3e-4 --ckpt-every 500 --val-every 500 \
+	  --val-episodes 8 --early-frames 1 --early-weight 1500 --freeze-embeddings $(QUESTIONS)
 
 eval: setup       ## 20 held-out seeds, sim in the loop, with the committed checkpoint -> build/eval
 	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --phrasings all --out build/eval
