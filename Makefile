@@ -55,9 +55,9 @@ train-small: setup  ## record 240 Markov-expert demos of the two-slot task (2 pr
 	  --freeze-embeddings --flow-prediction sample --loss release --prefix-source executed \
 	  --prefix-ease 10 --export build/xr1-small --export-noise-scale 1
 
-# The full task's recipe (checkpoints/README.md, "Seeing before binding"): config/sim.yaml's
+# The full task's recipe (checkpoints/README.md, "The decision first"): config/sim.yaml's
 # randomisation, from the committed checkpoint, every stage co-trained on questions about the
-# wrist views (--view-qa 1) and keeping its norm stats. Not the committed checkpoint yet.
+# views and keeping its norm stats. It made checkpoints/xr1-small-full (not the served default).
 train-full: setup  ## record 240 full-task demos + 2000 paired first frames, train from checkpoints/xr1-small (about 200 min) -> build/xr1-small-full
 	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_train.yaml --seeds 3000:3240 \
 	  --noise 0.01 --workers 2 --out build/demos_full
