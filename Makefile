@@ -5,7 +5,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup demo test bench lint msgs clean train-small train-full eval eval-full
+.PHONY: setup demo test bench lint msgs clean train-small train-full eval eval-small
 
 setup:            ## create .venv, install everything, build xr1_msgs (quick when done)
 	@bash scripts/setup.sh
@@ -57,7 +57,7 @@ train-small: setup  ## record 240 Markov-expert demos of the two-slot task (2 pr
 
 # The full task's recipe (checkpoints/README.md, "The decision first"): config/sim.yaml's
 # randomisation, from the committed checkpoint, every stage co-trained on questions about the
-# views and keeping its norm stats. It made checkpoints/xr1-small-full (not the served default).
+# views and keeping its norm stats. It made checkpoints/xr1-small-full, the served default.
 train-full: setup  ## record 240 full-task demos + 2000 paired first frames, train from checkpoints/xr1-small (about 200 min) -> build/xr1-small-full
 	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_train.yaml --seeds 3000:3240 \
 	  --noise 0.01 --workers 2 --out build/demos_full
@@ -93,13 +93,15 @@ FF_DECISION = --data build/ff_pairs --include-failed --min-samples 1 --norm-from
 	  --cache build/train_full/cache_ff --batch-size 16 --lr 3e-4 --ckpt-every 500 --val-every 500 \
 	  --val-episodes 8 --early-frames 1 --early-weight 1500 --freeze-embeddings $(QUESTIONS)
 
-eval: setup       ## 20 held-out seeds, sim in the loop, with the committed checkpoint -> build/eval
-	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --phrasings all --out build/eval
+# The served default (xr1_policy_node/served.py) on the full task, the default node config:
+# two runs of 20 held-out seeds, as checkpoints/README.md reports them. CKPT= serves another.
+CKPT ?= checkpoints/xr1-small-full
+eval: setup       ## 2 x 20 held-out seeds of the full task (config/sim.yaml), sim in the loop, the served checkpoint -> build/eval
+	$(PY) -m xr1_policy_node.eval --checkpoint $(CKPT) --sim-config config/sim.yaml --seeds 40:60 --phrasings all --out build/eval/run1
+	$(PY) -m xr1_policy_node.eval --checkpoint $(CKPT) --sim-config config/sim.yaml --seeds 60:80 --phrasings all --out build/eval/run2
 
-FULL_CKPT ?= build/xr1-small-full
-eval-full: setup  ## 2 x 20 held-out seeds of the full task (config/sim.yaml) through the node, default node config -> build/eval_full
-	$(PY) -m xr1_policy_node.eval --checkpoint $(FULL_CKPT) --sim-config config/sim.yaml --seeds 40:60 --phrasings all --out build/eval_full/run1
-	$(PY) -m xr1_policy_node.eval --checkpoint $(FULL_CKPT) --sim-config config/sim.yaml --seeds 60:80 --phrasings all --out build/eval_full/run2
+eval-small: setup ## 20 held-out seeds of the two-slot task (checkpoints/sim_small.yaml) with checkpoints/xr1-small -> build/eval_small
+	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --phrasings all --out build/eval_small
 
 lint: setup
 	$(VENV)/bin/ruff check .

@@ -4,8 +4,9 @@ Starts `python -m sim_bridge --config SIM` and `python -m xr1_policy_node --conf
 --checkpoint DIR` as subprocesses, sends the task's instruction with the `topic pub` CLI, runs
 for a bounded time, prints a summary (commands published, status, task success) and stops
 everything cleanly.
-By default it serves the committed `checkpoints/xr1-small` (trained here) on the task variant
-it was trained for (`checkpoints/sim_small.yaml`) with the default node params (`config/node.yaml`).
+By default it serves the committed `checkpoints/xr1-small-full` (trained here) on the task it
+was trained for (`config/sim.yaml`) with the default node params (`config/node.yaml`): see
+`xr1_policy_node/served.py`.
 `--tiny` serves a tiny random-initialised checkpoint made on the spot instead (with
 `config/sim.yaml` and `config/node.yaml`): it moves the robot through the whole stack but does
 not solve the task.
@@ -23,11 +24,11 @@ import threading
 import time
 from pathlib import Path
 
+from xr1_policy_node import served
 from xr1_policy_node.harness import Child, exit_on_signals
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
-CHECKPOINTS = ROOT / "checkpoints"  # the committed policy and the configs it is served with
 
 
 # Denormalised action std of the tiny random checkpoint. Its outputs are O(1); with unit std
@@ -123,12 +124,11 @@ class Monitor:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m xr1_policy_node.demo", description=__doc__)
-    ap.add_argument("--checkpoint", help="checkpoint dir (default: checkpoints/xr1-small)")
+    ap.add_argument("--checkpoint", help=f"checkpoint dir (default: {served.CHECKPOINT})")
     ap.add_argument("--tiny", action="store_true",
                     help="serve a tiny random checkpoint made on the spot (cannot solve the task)")
-    ap.add_argument("--sim-config", help="default: checkpoints/sim_small.yaml for xr1-small, "
-                                         "else config/sim.yaml")
-    ap.add_argument("--node-config", help="default: config/node.yaml")
+    ap.add_argument("--sim-config", help=f"default: {served.SIM_CONFIG}")
+    ap.add_argument("--node-config", help=f"default: {served.NODE_CONFIG}")
     ap.add_argument("--duration", type=float, default=60.0,
                     help="wall seconds to run after the instruction (it stops at success; the "
                          "first chunks after start-up are slow, and a seed needs 11-20 s of sim time)")
@@ -138,14 +138,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="extra argument for the node, e.g. --node-arg=--set --node-arg=worker=thread")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="xr1_demo_"))
-    ckpt, sim_cfg, node_cfg = args.checkpoint, "config/sim.yaml", "config/node.yaml"
+    ckpt, sim_cfg, node_cfg = args.checkpoint, served.SIM_CONFIG, served.NODE_CONFIG
     if args.tiny:
         ckpt = str(work / "tiny_checkpoint")
         print(f"[demo] a tiny random checkpoint (seed 0) in {ckpt}", flush=True)
         make_tiny_checkpoint(ckpt)
     elif not ckpt:
-        ckpt = str(CHECKPOINTS / "xr1-small")
-        sim_cfg = str(CHECKPOINTS / "sim_small.yaml")
+        ckpt = str(ROOT / served.CHECKPOINT)
         print(f"[demo] serving the committed {ckpt}", flush=True)
     sim_cfg, node_cfg = args.sim_config or sim_cfg, args.node_config or node_cfg
     monitor = Monitor()

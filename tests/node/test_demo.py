@@ -1,5 +1,7 @@
 """The README's main job, `python -m xr1_policy_node.demo` (what `make demo` runs): the bridge
-and the node as processes, the committed checkpoint, the instruction sent with the topic CLI."""
+and the node as processes, the served checkpoint (checkpoints/xr1-small-full on config/sim.yaml),
+the instruction sent with the topic CLI. Seed 0 succeeded in 3 of 3 demo runs here (session 23);
+the demo gives it 60 s, where the evaluation's episodes get 25 s of sim time."""
 
 from __future__ import annotations
 

@@ -34,7 +34,7 @@ DESC = RobotDescription.load(ROBOT_YAML)
 LIM = DESC.limits.select(list(DESC.position_joints))
 PIDX = DESC.indices(DESC.position_joints)
 IMG = np.zeros((32, 32, 3), np.uint8)
-CHECKPOINT = ROOT / "checkpoints/xr1-small"
+CHECKPOINT = ROOT / "checkpoints/xr1-small-full"  # the served default
 
 
 class Rig:

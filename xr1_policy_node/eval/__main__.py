@@ -17,14 +17,17 @@ def main(argv: list[str] | None = None) -> int:
 
     from .run import EvalOptions, evaluate, parse_seeds, table, write_outputs
 
+    served = EvalOptions()
+
     exit_on_signals()  # SIGTERM stops the bridge and node too, as Ctrl-C does
 
     p = argparse.ArgumentParser(prog="python -m xr1_policy_node.eval", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--checkpoint", default="checkpoints/xr1-small")
-    p.add_argument("--sim-config", default="checkpoints/sim_small.yaml")
-    p.add_argument("--node-config", default="config/node.yaml")
-    p.add_argument("--seeds", default="0:20", help="A:B or a,b,c (held out: training used 1000+)")
+    p.add_argument("--checkpoint", default=served.checkpoint, help="default: %(default)s")
+    p.add_argument("--sim-config", default=served.sim_config, help="default: %(default)s")
+    p.add_argument("--node-config", default=served.node_config, help="default: %(default)s")
+    p.add_argument("--seeds", default="0:20",
+                   help="A:B or a,b,c (held out: the demos used seeds 3000+ and 20000+)")
     p.add_argument("--speed", type=float, default=1.0, help="sim seconds per wall second")
     p.add_argument("--episode-s", type=float, default=25.0, help="sim s before an episode fails")
     p.add_argument("--phrasings", default="", choices=("", "canonical", "train", "heldout", "all"),

@@ -22,6 +22,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from xr1_policy_node import served
 from xr1_policy_node.harness import Children
 
 from .run import MILESTONES, ROOT, _Monitor, _wait, parse_seeds, run_episodes
@@ -32,9 +33,9 @@ INFERENCE_STATUS = "xr1/inference/status"  # the fleet node's per-robot status, 
 
 @dataclass(frozen=True)
 class FleetEvalOptions:
-    checkpoint: str = "checkpoints/xr1-small"
-    sim_config: str = "checkpoints/sim_small.yaml"
-    node_config: str = "config/node.yaml"
+    checkpoint: str = served.CHECKPOINT
+    sim_config: str = served.SIM_CONFIG
+    node_config: str = served.NODE_CONFIG
     robots: int = 2
     seeds: tuple[int, ...] = (0, 1)  # dealt out: round r gives robot i seeds[r * robots + i]
     targets: tuple[str, ...] = ("red", "green")  # robot i names targets[i % len]; (): the seed's

@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from xr1_msgs_py.matching import wait_for_subscribers
+from xr1_policy_node import served
 from xr1_policy_node.harness import Children
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -32,9 +33,9 @@ def parse_seeds(text: str) -> tuple[int, ...]:
 
 @dataclass(frozen=True)
 class EvalOptions:
-    checkpoint: str
-    sim_config: str = "checkpoints/sim_small.yaml"
-    node_config: str = "config/node.yaml"
+    checkpoint: str = served.CHECKPOINT
+    sim_config: str = served.SIM_CONFIG
+    node_config: str = served.NODE_CONFIG
     seeds: tuple[int, ...] = tuple(range(20))
     speed: float = 1.0  # sim s per wall s
     episode_s: float = 25.0  # sim s per episode before it counts as failed
