@@ -36,13 +36,13 @@ def _served_episodes(tmp_path, **options):
     assert (ROOT / options["checkpoint"] / "model.safetensors").is_file(), \
         "the trained checkpoint is not committed"
     outcomes = evaluate(EvalOptions(log_dir=str(tmp_path / "logs"), **options))
-    summary = summarise(outcomes)
-    print(table(outcomes, summary))
+    text = table(outcomes, summarise(outcomes))
+    print(text)
     assert len(outcomes) == len(options["seeds"])
     # the instruction decides: the task names the cube it asks for (a training phrasing)
     for o in outcomes:
         assert o.target in o.instruction.split(), o.instruction
-    return outcomes, table(outcomes, summary)
+    return outcomes, text
 
 
 def test_served_default_succeeds_on_3_of_10_full_task_episodes(tmp_path):

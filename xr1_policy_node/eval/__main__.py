@@ -13,19 +13,18 @@ import sys
 
 
 def main(argv: list[str] | None = None) -> int:
+    from xr1_policy_node import served
     from xr1_policy_node.harness import exit_on_signals
 
     from .run import EvalOptions, evaluate, parse_seeds, table, write_outputs
-
-    served = EvalOptions()
 
     exit_on_signals()  # SIGTERM stops the bridge and node too, as Ctrl-C does
 
     p = argparse.ArgumentParser(prog="python -m xr1_policy_node.eval", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--checkpoint", default=served.checkpoint, help="default: %(default)s")
-    p.add_argument("--sim-config", default=served.sim_config, help="default: %(default)s")
-    p.add_argument("--node-config", default=served.node_config, help="default: %(default)s")
+    p.add_argument("--checkpoint", default=served.CHECKPOINT, help="default: %(default)s")
+    p.add_argument("--sim-config", default=served.SIM_CONFIG, help="default: %(default)s")
+    p.add_argument("--node-config", default=served.NODE_CONFIG, help="default: %(default)s")
     p.add_argument("--seeds", default="0:20",
                    help="A:B or a,b,c (held out: the demos used seeds 3000+ and 20000+)")
     p.add_argument("--speed", type=float, default=1.0, help="sim seconds per wall second")
