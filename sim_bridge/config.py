@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from sim_bridge.phrasings import PHRASINGS
 from xr1_msgs_py import topics
 
 NODE_NAME = "sim_bridge"
@@ -52,7 +53,7 @@ class SimConfig:
     # --- task: pick the named cube and place it in the bin ---
     task: str = "pick_place"
     publish_instruction: bool = True  # also publish the instruction on /instruction at reset
-    # instruction wording: canonical (one sentence) | train | heldout | all (sim_bridge/task.py)
+    # instruction wording: canonical (one sentence) | train | heldout | all (sim_bridge/phrasings.py)
     phrasings: str = "canonical"
     episode_timeout_s: float = 60.0  # sim s an evaluator should allow; sent in /sim/task (0 = none)
     cube_x_min: float = 0.38  # m, world frame (robot base starts at the origin facing +x)
@@ -105,8 +106,6 @@ class SimConfig:
             raise ValueError("sim config: camera_width and camera_height must be positive")
         if self.cube_x_min > self.cube_x_max or self.cube_y_min > self.cube_y_max:
             raise ValueError("sim config: cube ranges need min <= max")
-        from sim_bridge.task import PHRASINGS
-
         if self.phrasings not in PHRASINGS:
             raise ValueError(f"sim config: phrasings must be one of {sorted(PHRASINGS)}, "
                              f"got {self.phrasings!r}")

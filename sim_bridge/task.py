@@ -15,28 +15,10 @@ import mujoco
 import numpy as np
 
 from sim_bridge.config import SimConfig
-from xr1_policy_node.kinematics.names import EE_SITES
+from sim_bridge.phrasings import PHRASINGS
+from xr1_policy_node.kinematics.names import CUBE_COLORS, EE_SITES
 
-COLORS = ("red", "green")
-# How an episode's instruction is phrased (sim config `phrasings`). "canonical" is the one
-# sentence the earlier checkpoints know; the policy is trained on "train" (verbs, cube/block,
-# word order) and its language is tested on "heldout", which training never sees.
-PHRASINGS: dict[str, tuple[str, ...]] = {
-    "canonical": ("put the {c} cube in the bin",),
-    "train": (
-        "put the {c} cube in the bin",
-        "place the {c} block into the bin",
-        "pick up the {c} cube and drop it in the bin",
-        "move the {c} block to the bin",
-        "the {c} cube, into the bin",
-        "grab the {c} block and put it in the bin",
-    ),
-    "heldout": (
-        "could you toss the {c} cube into the bin",
-        "bin the {c} block",
-    ),
-}
-PHRASINGS["all"] = PHRASINGS["train"] + PHRASINGS["heldout"]
+COLORS = CUBE_COLORS  # the scene's cubes, the targets an episode names
 
 
 @dataclass(frozen=True)

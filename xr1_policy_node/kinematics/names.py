@@ -1,4 +1,5 @@
-"""Names of joints, sites, cameras and actuators of the xr1_bimanual robot (one place).
+"""Names of joints, sites, cameras and actuators of the xr1_bimanual robot, and of the
+pick-and-place scene's cubes (one place).
 
 These are the contract of docs/ARCHITECTURE.md; robot.xml and robot.yaml use exactly these.
 Plain constants, no heavy import: the sim bridge takes its names from here too, and
@@ -58,6 +59,10 @@ CAMERAS: dict[str, str] = {
     "right_wrist": "right_wrist_camera",
 }
 CAMERA_FRAME_IDS: dict[str, str] = {k: f"{v}_optical_frame" for k, v in CAMERAS.items()}
+
+# The cubes of the pick-and-place scene (sim_bridge/assets/pick_place.xml: bodies `<colour>_cube`):
+# the sim's task names one as the target, and demonstration bags are named by it.
+CUBE_COLORS: tuple[str, ...] = ("red", "green")
 
 ROBOT_DIR = Path(__file__).resolve().parents[2] / "config" / "robots" / "xr1_bimanual"
 ROBOT_YAML = ROBOT_DIR / "robot.yaml"
