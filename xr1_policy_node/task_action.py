@@ -20,21 +20,19 @@ never blocks on a running goal; a steady-clock timer checks the goal and sends f
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from builtin_interfaces.msg import Duration
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
 from rclpy.task import Future
 from std_msgs.msg import Bool
 from xr1_msgs.action import ExecuteInstruction
 
 from xr1_msgs_py.qos import LATCHED_QOS
 from xr1_policy_node.runtime.modes import Mode, StatusSnapshot
-
-if TYPE_CHECKING:
-    from xr1_policy_node.node import PolicyNode
 
 Result = ExecuteInstruction.Result
 ACTION_NAME = "execute_instruction"  # relative: moves with the node's namespace
@@ -86,12 +84,25 @@ def from_duration(d: Duration) -> float:
     return d.sec + d.nanosec * 1e-9
 
 
-class InstructionActionServer:
-    """The action server on `node`. `host` runs the goals: now, steady, status_snapshot,
-    start_goal_instruction, pause_goal_instruction, commanding, get_logger (PolicyNode's
-    public methods; a fleet's RobotChannel for one robot). Default: the node itself."""
+class GoalHost(Protocol):
+    """What runs the goals: PolicyNode's public methods, or a fleet's RobotChannel for one
+    robot. Declared here, so that this module needs neither node file."""
 
-    def __init__(self, node: PolicyNode, success_topic: str, host=None,
+    @property
+    def commanding(self) -> bool: ...
+    def now(self) -> float: ...
+    def steady(self) -> float: ...
+    def status_snapshot(self) -> StatusSnapshot | None: ...
+    def start_goal_instruction(self, text: str) -> str: ...
+    def pause_goal_instruction(self) -> None: ...
+    def get_logger(self): ...
+
+
+class InstructionActionServer:
+    """The action server on `node` (the rclpy node that owns it: server, detector
+    subscription, timer). `host` runs the goals (a GoalHost); default: the node itself."""
+
+    def __init__(self, node: Node, success_topic: str, host: GoalHost | None = None,
                  action_name: str = ACTION_NAME) -> None:
         self._node = host if host is not None else node
         self._run: GoalRun | None = None
