@@ -89,7 +89,7 @@ class _Clock:
 
 
 def run_play(cli: CliNode, args: argparse.Namespace) -> int:
-    from xr1_policy_node.recording import inspect, iter_messages
+    from xr1_msgs_py.bag import inspect, iter_messages
 
     try:
         report = inspect(args.bag)

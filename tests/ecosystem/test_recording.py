@@ -26,6 +26,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from xr1_msgs_py.bag.cdr import trim_cdr
+from xr1_msgs_py.bag.schema import message_schema
 from xr1_policy_node.recording import (
     BagWriter,
     EpisodeRecorder,
@@ -33,8 +35,6 @@ from xr1_policy_node.recording import (
     inspect,
     recover,
 )
-from xr1_policy_node.recording.cdr import trim_cdr
-from xr1_policy_node.recording.schema import message_schema
 
 HERE = Path(__file__).resolve().parent
 PY = sys.executable

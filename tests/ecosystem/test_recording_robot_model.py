@@ -150,7 +150,7 @@ def test_the_local_tf2_msgs_is_jazzys_tf2_msgs():
     tf2_msgs of a Jazzy install (rosbags ships those definitions), so peers match /tf."""
     from rosbags.typesys import Stores, get_typestore
 
-    from xr1_policy_node.recording.schema import message_schema
+    from xr1_msgs_py.bag.schema import message_schema
 
     jazzy = get_typestore(Stores.ROS2_JAZZY)
     for name in ("tf2_msgs/msg/TFMessage", "tf2_msgs/msg/TF2Error"):

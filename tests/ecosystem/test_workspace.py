@@ -22,7 +22,7 @@ import pytest
 from catkin_pkg.package import parse_package
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from xr1_policy_node.recording.schema import message_schema
+from xr1_msgs_py.bag.schema import message_schema
 
 REPO = Path(__file__).resolve().parents[2]
 SRC = REPO / "ros_ws" / "src"

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 from conftest import FRAMES
 
+from xr1_msgs_py.bag.reader import iter_messages
+from xr1_msgs_py.bag.writer import BagWriter
 from xr1_policy_node.data.dataset import build_arrays, norm_stats
 from xr1_policy_node.data.reader import (
     DEFAULT_ROBOT,
@@ -16,8 +18,6 @@ from xr1_policy_node.data.reader import (
 )
 from xr1_policy_node.kinematics.codec import ActionCodec
 from xr1_policy_node.kinematics.description import RobotDescription
-from xr1_policy_node.recording.bag_writer import BagWriter
-from xr1_policy_node.recording.reader import iter_messages
 from xr1_policy_node.train.preset import small_config
 
 DESC = RobotDescription.load(DEFAULT_ROBOT)

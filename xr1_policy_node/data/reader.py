@@ -105,7 +105,7 @@ def read_episode(path: Path | str, desc: RobotDescription, codec: ActionCodec,
                  opt: ReaderOptions | None = None) -> Episode:
     """One recording -> Episode; raises BadRecording with the reason."""
     from xr1_msgs_py import MessageError, image_to_numpy, msg_to_chunk, stamp_to_sec
-    from xr1_policy_node.recording.reader import inspect, iter_messages
+    from xr1_msgs_py.bag.reader import inspect, iter_messages
 
     opt = opt or ReaderOptions()
     path = Path(path)

@@ -10,7 +10,7 @@ from . import record_cli
 
 
 def _info(args: argparse.Namespace) -> int:
-    from .reader import inspect
+    from xr1_msgs_py.bag.reader import inspect
 
     report = inspect(args.bag)
     print(report.describe())
@@ -18,7 +18,7 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _recover(args: argparse.Namespace) -> int:
-    from .reader import recover
+    from xr1_msgs_py.bag.reader import recover
 
     report = recover(args.bag, args.out)
     print(report.describe())

@@ -23,8 +23,8 @@ import numpy as np  # noqa: E402
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from .reader import InspectReport, _Walk, mcap_file  # noqa: E402
-from .schema import SEPARATOR, normalise_type  # noqa: E402
+from xr1_msgs_py.bag.reader import InspectReport, _Walk, mcap_file  # noqa: E402
+from xr1_msgs_py.bag.schema import SEPARATOR, normalise_type  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_ROBOT = REPO_ROOT / "config" / "robots" / "xr1_bimanual" / "robot.yaml"

@@ -37,7 +37,7 @@ def _msg_class(type_name: str):
 
 
 def _qos_dict(profile) -> dict:
-    from .bag_writer import qos_profile
+    from xr1_msgs_py.bag.writer import qos_profile
 
     reliability = profile.reliability.name.lower()
     durability = profile.durability.name.lower()
@@ -53,7 +53,8 @@ def run(topics: list[str], out: Path, duration_s: float, use_sim_time: bool,
     from rclpy.parameter import Parameter
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    from .bag_writer import RecordingError
+    from xr1_msgs_py.bag.writer import RecordingError
+
     from .recorder import EpisodeRecorder
 
     try:

@@ -19,8 +19,8 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-from .bag_writer import DEFAULT_CHUNK_SIZE, BagWriter, RecordingError
-from .schema import SchemaError, type_name_of
+from xr1_msgs_py.bag.schema import SchemaError, type_name_of
+from xr1_msgs_py.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter, RecordingError
 
 _log = logging.getLogger(__name__)
 _STOP = object()

@@ -21,7 +21,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Footer, Header, Message, Schema
 from mcap.stream_reader import breakup_chunk
 
-from .bag_writer import MAGIC, BagWriter
+from .writer import MAGIC, BagWriter
 
 _OPCODE_NAMES = {int(op): op.name for op in Opcode}
 
