@@ -251,13 +251,15 @@ RELEASE_ROBOT = "config/robots/xr1_bimanual/release_layout.yaml"
 
 
 def test_converted_release_weights_drive_the_sim_within_limits(procs, probe, tmp_path):
-    """Random weights in the release's exact container, converted, served by the unchanged
-    node (decode with the 60-slot robot table, IK, ruckig, safety): commands stay in limits."""
-    from tests.model.release_fixture import make_release_run
+    """Random weights in the release's hub-folder layout (sharded safetensors, stats for two
+    robot types), converted, served by the unchanged node (decode with the 60-slot robot
+    table, IK, ruckig, safety, in bf16 as the release): commands stay in limits, and nothing
+    from the folder ran."""
+    from tests.model.hub_fixture import MARKER, make_hub_folder
     from xr1_policy_node.model.convert import convert
 
-    run, _, _ = make_release_run(tmp_path)
-    ckpt = convert(run, tmp_path / "converted", vlm_config=tmp_path / "vlm_config.json").out
+    folder, _, _ = make_hub_folder(tmp_path / "hub")
+    ckpt = convert(folder, tmp_path / "converted", robot_type="xr1_bimanual").out
     _start(procs, probe, "--checkpoint", str(ckpt), "--set", f"robot_description={RELEASE_ROBOT}")
     _instruct(probe, "put the red cube in the bin")
     t0 = time.monotonic()
@@ -271,6 +273,7 @@ def test_converted_release_weights_drive_the_sim_within_limits(procs, probe, tmp
     assert np.all(pos >= lim.lower - 1e-6) and np.all(pos <= lim.upper + 1e-6)
     assert np.ptp(pos, axis=0).max() > 1e-4, "the converted policy moved nothing"
     assert "model" not in " ".join(probe.last_status().faults)
+    assert not (tmp_path / MARKER).exists()
 
 
 def test_two_robots_in_two_namespaces_on_one_domain(procs, probe):

@@ -3,7 +3,9 @@
   params                                   parameter counts of every preset (JSON)
   init --preset NAME --seed N --out DIR    a random-initialised checkpoint
   init --vlm-from HF_DIR --out DIR         VLM from a Hugging Face Qwen3-VL folder, DiT fresh
-  convert SRC --out DIR [--robot YAML]     Xiaomi-Robotics-1 release weights -> our checkpoint
+  convert SRC --out DIR [--robot-type T]  Xiaomi-Robotics-1 release weights -> our checkpoint
+                                           (SRC: the hub folder, model_states.pt or a run dir)
+  info DIR                                 a checkpoint's dims, numerics and source (JSON)
 """
 
 from __future__ import annotations
@@ -35,7 +37,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="override the preset's weight dtype")
     i.add_argument("--force", action="store_true", help="write into a non-empty directory")
     c = sub.add_parser("convert", help="Xiaomi-Robotics-1 release weights -> an xr1 checkpoint")
-    c.add_argument("src", type=Path, help="model_states.pt, its folder, or a run directory")
+    c.add_argument("src", type=Path, help="the hub's model folder (hf download), model_states.pt, "
+                   "its folder, or a run directory")
     c.add_argument("--out", type=Path, required=True)
     c.add_argument("--robot", type=Path, default=None,
                    help="robot YAML with the 60-slot layout (default: xr1_bimanual's release_layout.yaml)")
@@ -43,9 +46,28 @@ def main(argv: list[str] | None = None) -> int:
                    help="the Qwen3-VL config.json for what tensors cannot tell (default: Qwen3-VL-4B-Instruct's)")
     c.add_argument("--tokenizer", type=Path, default=None,
                    help="folder with tokenizer.json when SRC has none beside it")
+    c.add_argument("--robot-type", default=None,
+                   help="whose normalisation stats to serve with (the release's robot_type / task_id); "
+                   "needed where the source holds several")
+    c.add_argument("--stats", type=Path, default=None,
+                   help="stats file (JSON, YAML or a run's config.py) where the source has none")
+    c.add_argument("--numerics", choices=["release", "xr1"], default="release",
+                   help="release (default): integrate in the weights' dtype, std + 1e-6, as the "
+                   "release serves; xr1: float32 and the floored std")
+    n = sub.add_parser("info", help="a checkpoint's dims, numerics and source, as JSON")
+    n.add_argument("ckpt", type=Path)
     args = ap.parse_args(argv)
     if args.cmd == "convert":
         return _convert(args)
+    if args.cmd == "info":
+        from .checkpoint import CheckpointError, checkpoint_info
+
+        try:
+            print(json.dumps(checkpoint_info(args.ckpt), indent=2))
+        except CheckpointError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        return 0
 
     if args.cmd == "params":
         names = args.preset or list(PRESETS)
@@ -89,7 +111,8 @@ def _convert(args) -> int:
 
     try:
         report = convert(args.src, args.out, robot=args.robot, vlm_config=args.vlm_config,
-                         tokenizer=args.tokenizer, progress=progress)
+                         tokenizer=args.tokenizer, progress=progress, robot_type=args.robot_type,
+                         stats=args.stats, numerics=args.numerics)
     except ConvertError as e:
         bar.close()
         print(f"error: {e}", file=sys.stderr)

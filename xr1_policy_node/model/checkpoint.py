@@ -34,6 +34,7 @@ WEIGHTS_FILE = "model.safetensors"
 INDEX_FILE = "model.safetensors.index.json"
 NORM_FILE = "norm_stats.safetensors"
 TOKENIZER_FILE = "tokenizer.json"
+SOURCE_KEY = "source"  # config.json: what a converted checkpoint came from (model/convert.py)
 DEFAULT_SHARD_BYTES = 2 * 1024**3
 
 
@@ -110,6 +111,33 @@ def load_config(ckpt: Path | str) -> XR1Config:
     except ConfigError as e:
         raise CheckpointError(str(e)) from e
     return cfg
+
+
+def checkpoint_info(ckpt: Path | str) -> dict:
+    """What `model info` prints: the config's headline figures and, for a converted checkpoint,
+    its source (robot type, stats, the files and their sha256)."""
+    ckpt = Path(ckpt)
+    cfg = load_config(ckpt)
+    doc = json.loads((ckpt / CONFIG_FILE).read_text())
+    weights = sorted(p.name for p in ckpt.glob("model*.safetensors"))
+    return {"checkpoint": str(ckpt), "name": cfg.name, "dtype": cfg.dtype,
+            "dims": {"vlm_layers": cfg.num_layers, "dit_layers": cfg.dit_layers,
+                     "vlm_hidden": cfg.text["hidden_size"], "dit_hidden": cfg.dit.hidden_size,
+                     "state": cfg.state_dim, "action": cfg.action_dim, "chunk": cfg.chunk_size},
+            "numerics": {"flow_dtype": cfg.flow_dtype, "action_norm": cfg.action_norm,
+                         "state_norm": cfg.state_norm, "flow_prediction": cfg.flow_prediction,
+                         "noise_scale": cfg.noise_scale},
+            "norm_stats": (ckpt / NORM_FILE).is_file(), "weight_files": weights,
+            "source": doc.get(SOURCE_KEY)}
+
+
+def converted_for(ckpt: Path | str) -> str | None:
+    """The robot description a converted checkpoint's layout came from (None: not converted)."""
+    try:
+        source = json.loads((Path(ckpt) / CONFIG_FILE).read_text()).get(SOURCE_KEY)
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+        return None
+    return source.get("robot_description") if isinstance(source, dict) else None
 
 
 def _open(path: Path):
@@ -200,7 +228,8 @@ def load_norm_stats(ckpt: Path | str, cfg: XR1Config) -> NormStats:
         if extra:
             raise CheckpointError(f"{path}: unexpected tensors {extra}")
     try:
-        stats = NormStats(**arrays, release_state=cfg.state_norm == "release")
+        stats = NormStats(**arrays, release_state=cfg.state_norm == "release",
+                          release_actions=cfg.action_norm == "release")
         stats.check_shapes(cfg.state_dim, cfg.chunk_size, cfg.action_dim, source=str(path))
     except ValueError as e:
         raise CheckpointError(f"{path}: {e}") from e

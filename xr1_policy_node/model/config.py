@@ -175,6 +175,12 @@ class XR1Config:
     # "quantile": 1st/99th percentiles to [-1, 1], unclipped (ours); "release": the same,
     # clipped, and 0 where q99 <= q01 (Xiaomi-Robotics-1; the converter sets it)
     state_norm: str = "quantile"
+    # actions: "floored": (a - mean) / max(std, 1e-6), 0 where std <= 1e-6 (ours); "release":
+    # (a - mean) / (std + 1e-6), as the release normalises the committed prefix
+    action_norm: str = "floored"
+    # the dtype the Euler steps accumulate in: "float32" (ours), or "model": the weights' own,
+    # as the release integrates (bf16 for its checkpoints)
+    flow_dtype: str = "float32"
 
     def __post_init__(self) -> None:
         for name in ("chunk_size", "action_dim", "state_dim", "num_steps", "max_instruction_tokens",
@@ -202,6 +208,10 @@ class XR1Config:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if self.state_norm not in ("quantile", "release"):
             raise ConfigError(f"state_norm {self.state_norm!r} not in ['quantile', 'release']")
+        if self.action_norm not in ("floored", "release"):
+            raise ConfigError(f"action_norm {self.action_norm!r} not in ['floored', 'release']")
+        if self.flow_dtype not in ("float32", "model"):
+            raise ConfigError(f"flow_dtype {self.flow_dtype!r} not in ['float32', 'model']")
         if self.dtype not in DTYPES:
             raise ConfigError(f"dtype {self.dtype!r} not in {sorted(DTYPES)}")
         if not (0 <= self.max_prefix < self.chunk_size):

@@ -79,6 +79,11 @@ class XR1Model(nn.Module):
         return self.lm_head.weight.dtype
 
     @property
+    def flow_dtype(self) -> torch.dtype:
+        """What the Euler steps accumulate in: float32, or the weights' dtype (the release)."""
+        return self.dtype if self.cfg.flow_dtype == "model" else torch.float32
+
+    @property
     def device(self) -> torch.device:
         return self.lm_head.weight.device
 
@@ -160,10 +165,12 @@ class XR1Model(nn.Module):
         mask = self.action_mask.to(self.dtype)
         sample = self.cfg.flow_prediction == "sample"
 
+        work = self.flow_dtype
+
         def field(x: torch.Tensor, tau: torch.Tensor, i: int) -> torch.Tensor:
-            out = step(inp, x.to(self.dtype) * mask, conds[i]).float()
+            out = step(inp, x.to(self.dtype) * mask, conds[i]).to(work)
             if sample:  # the DiT gave the clean chunk: the straight path's velocity to it
-                return velocity_from_sample(out, x.float(), tau) * inp.keep.float()
+                return velocity_from_sample(out, x.to(work), tau) * inp.keep.to(work)
             return out
 
         return field
@@ -185,6 +192,9 @@ class XR1Model(nn.Module):
     ) -> tuple[torch.Tensor, Prefix]:
         """Flow-matching actions (normalised, float32) from N(0, I) noise, and the prefix used.
 
+        The Euler steps accumulate in `flow_dtype` (float32, or the weights' dtype as the
+        release integrates); the result is returned as float32 either way.
+
         `fixed` holds the same P actions for every sample unless `prefix_len` gives each its own
         length (rows past it are padding, never read): the DiT already takes a per-sample prefix
         length (positions, the zero velocity of the clean prefix), the integrator holds each
@@ -205,12 +215,13 @@ class XR1Model(nn.Module):
         if recompute_prefix or not fast:  # eager: a full DiT pass a step
             def field(x: torch.Tensor, tau: torch.Tensor, step: int) -> torch.Tensor:
                 p = self.encode_prefix(inputs, state) if recompute_prefix else prefix
-                return self.velocity(p, state, x, tau, plen).float()
+                return self.velocity(p, state, x, tau, plen).to(self.flow_dtype)
         else:
             field = self._fast_field(prefix, state, noise.shape[1], plen, num_steps, dt)
 
-        fixed32 = None if fixed is None else fixed.float()
-        out = euler_integrate(field, noise.float(), num_steps, dt, fixed32,
+        work = self.flow_dtype
+        out = euler_integrate(field, noise.to(work), num_steps, dt,
+                              None if fixed is None else fixed.to(work),
                               on_step=lambda i: note(f"euler_step_{i}"),
                               fixed_len=plen if isinstance(plen, torch.Tensor) else None)
-        return out, prefix
+        return out.float(), prefix

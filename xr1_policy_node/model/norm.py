@@ -2,7 +2,8 @@
 
 State: its 1st / 99th percentiles map to [-1, 1]. Actions: per-step mean / std of shape (H, D).
 With `release_state` (converted Xiaomi-Robotics-1 weights) the state is normalised as the release
-does it: clipped to [-1, 1], and 0 wherever q99 <= q01 (dimensions the robot lacks).
+does it: clipped to [-1, 1], and 0 wherever q99 <= q01 (dimensions the robot lacks); with
+`release_actions` the actions are divided by std + 1e-6, as the release normalises its prefix.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ class NormStats:
     action_mean: np.ndarray  # (H, D)
     action_std: np.ndarray  # (H, D)
     release_state: bool = False  # clip to [-1, 1], 0 where q99 <= q01 (the release's rule)
+    release_actions: bool = False  # (a - mean) / (std + 1e-6), nothing zeroed (the release's rule)
 
     TENSORS = ("state_q01", "state_q99", "action_mean", "action_std")
 
@@ -77,6 +79,8 @@ class NormStats:
         """
         p = a.shape[-2]
         out = (a - self.action_mean[:p]) / self.action_scale[:p]
+        if self.release_actions:
+            return out.astype(np.float32)
         return np.where(self.action_std[:p] > _EPS, out, 0.0).astype(np.float32)
 
     def denormalise_actions(self, a: np.ndarray) -> np.ndarray:
@@ -85,5 +89,8 @@ class NormStats:
 
     @property
     def action_scale(self) -> np.ndarray:
-        """(H, D) what one normalised action unit is in raw units: the std, floored."""
+        """(H, D) what one normalised action unit is in raw units: the std, floored (ours) or
+        plus 1e-6 (the release's)."""
+        if self.release_actions:
+            return self.action_std + np.float32(_EPS)
         return np.maximum(self.action_std, _EPS)

@@ -134,6 +134,7 @@ class JobRunner:
             import torch
 
             from xr1_policy_node.model import Policy
+            from xr1_policy_node.model.checkpoint import converted_for
 
             if spec.torch_threads > 0:
                 torch.set_num_threads(spec.torch_threads)
@@ -142,8 +143,11 @@ class JobRunner:
             self.source = str(spec.checkpoint).rstrip("/").split("/")[-1] or "checkpoint"
             pc = self._policy.cfg
             if pc.action_dim != self.desc.action_layout.dim:
+                made_for = converted_for(spec.checkpoint)
+                hint = f"; it was converted for {made_for}: --set robot_description={made_for}" \
+                    if made_for else ""
                 raise ValueError(f"checkpoint action_dim {pc.action_dim} != robot action layout "
-                                 f"dim {self.desc.action_layout.dim}")
+                                 f"dim {self.desc.action_layout.dim} ({self.desc.yaml_path}){hint}")
             state_dim = self._codec.state_dim
             if pc.state_dim != state_dim:
                 raise ValueError(f"checkpoint state_dim {pc.state_dim} != robot state layout "
