@@ -202,7 +202,7 @@ def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work:
 def run() -> dict:
     work = Path(tempfile.mkdtemp(prefix="xr1_node_bench_"))
     ckpt = str(work / "tiny")
-    from xr1_policy_node.demo import make_tiny_checkpoint
+    from xr1_policy_node.sim_loop.demo import make_tiny_checkpoint
 
     make_tiny_checkpoint(ckpt)
     probe = _Probe()

@@ -13,7 +13,7 @@ from node_helpers import Probe, Proc  # noqa: E402
 
 @pytest.fixture(scope="session")
 def tiny_checkpoint(tmp_path_factory) -> str:
-    from xr1_policy_node.demo import make_tiny_checkpoint
+    from xr1_policy_node.sim_loop.demo import make_tiny_checkpoint
 
     return make_tiny_checkpoint(str(tmp_path_factory.mktemp("ckpt") / "tiny"))
 

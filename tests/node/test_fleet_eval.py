@@ -6,7 +6,7 @@ import pytest
 
 
 def test_seeds_must_deal_out_evenly_before_anything_starts(tmp_path):
-    from xr1_policy_node.eval.fleet import FleetEvalOptions, evaluate_fleet
+    from xr1_policy_node.sim_loop.eval.fleet import FleetEvalOptions, evaluate_fleet
 
     with pytest.raises(ValueError, match="3 seeds do not deal out evenly to 2 robots"):
         evaluate_fleet(FleetEvalOptions(seeds=(0, 1, 2), log_dir=str(tmp_path)))
@@ -14,7 +14,7 @@ def test_seeds_must_deal_out_evenly_before_anything_starts(tmp_path):
 
 
 def test_monitor_listens_and_publishes_under_its_namespace():
-    from xr1_policy_node.eval.run import _Monitor
+    from xr1_policy_node.sim_loop.eval.run import _Monitor
 
     mon = _Monitor("/robot7", "xr1/inference/status")
     try:

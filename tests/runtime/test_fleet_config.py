@@ -44,9 +44,9 @@ def test_a_bad_robots_value_on_the_command_line_is_refused():
 def test_device_and_dtype_are_validated_and_a_missing_gpu_is_a_clear_load_error(tmp_path):
     import torch
 
-    from xr1_policy_node.demo import make_tiny_checkpoint
     from xr1_policy_node.kinematics.names import ROBOT_YAML
     from xr1_policy_node.runtime.jobs import JobRunner, PolicySpec
+    from xr1_policy_node.sim_loop.demo import make_tiny_checkpoint
 
     for bad in ("gpu", "cuda:x", "CUDA"):
         with pytest.raises(ValueError, match="device"):

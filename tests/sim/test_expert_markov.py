@@ -15,9 +15,9 @@ import pytest
 from sim_bridge.commands import TrajectoryPoint
 from sim_bridge.config import load_config
 from sim_bridge.sim import SimCore
-from xr1_policy_node.data.expert_linear import LinearExpert
-from xr1_policy_node.data.expert_markov import MarkovExpert, rollout
 from xr1_policy_node.kinematics import ChunkSolver
+from xr1_policy_node.sim_loop.expert_linear import LinearExpert
+from xr1_policy_node.sim_loop.expert_markov import MarkovExpert, rollout
 
 H, DT, REPLAN, PREFIX = 30, 1.0 / 30.0, 10, 6
 

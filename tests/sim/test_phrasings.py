@@ -6,7 +6,7 @@ import pytest
 
 from sim_bridge.config import SimConfig
 from sim_bridge.task import PHRASINGS, sample_episode
-from xr1_policy_node.eval.run import EpisodeOutcome, by_phrasing, phrasing_of
+from xr1_policy_node.sim_loop.eval.run import EpisodeOutcome, by_phrasing, phrasing_of
 
 
 def test_training_has_five_or_more_phrasings_and_heldout_ones_are_never_among_them():

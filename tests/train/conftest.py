@@ -16,7 +16,7 @@ FRAMES = 12  # camera frames (15 Hz) of the test recording: 12 chunks, 0.8 s of 
 @pytest.fixture(scope="session")
 def tiny_demo(tmp_path_factory):
     """(bag path, what the expert published: [(stamp, actions, reference_q)], episode spec)."""
-    from xr1_policy_node.data.record import DemoOptions, DemoRecorder
+    from xr1_policy_node.sim_loop.record import DemoOptions, DemoRecorder
 
     out = tmp_path_factory.mktemp("demos") / "demo_000005"
     rec = DemoRecorder(load_config(SIM_SMALL), DemoOptions(max_frames=FRAMES))

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from xr1_policy_node.data.record import bag_name, scene_of
+from xr1_policy_node.recording.demo_format import bag_name, scene_of
 from xr1_policy_node.train.choice_probe import (
     cube_figures,
     ee_position_slices,

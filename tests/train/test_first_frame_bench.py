@@ -102,7 +102,7 @@ def test_bench_scores_the_named_cube_on_scenes_recorded_once_per_cube(first_fram
     from conftest import SIM_SMALL
 
     from sim_bridge.config import load_config
-    from xr1_policy_node.data.record import DemoOptions, record_demos
+    from xr1_policy_node.sim_loop.record import DemoOptions, record_demos
     from xr1_policy_node.train.first_frame_bench import Bench, bench_config
 
     record_demos(load_config(SIM_SMALL), [7], tmp_path, DemoOptions(max_frames=1),

@@ -5,12 +5,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from xr1_policy_node.eval.flow_spread import _scenes, measure, per_entry_table, roughness, table
+from xr1_policy_node.sim_loop.eval.flow_spread import (
+    _scenes,
+    measure,
+    per_entry_table,
+    roughness,
+    table,
+)
 
 
 def test_spread_is_measured_per_step_count_and_the_served_config_is_restored(tmp_path):
-    from xr1_policy_node.demo import make_tiny_checkpoint
     from xr1_policy_node.model import Policy
+    from xr1_policy_node.sim_loop.demo import make_tiny_checkpoint
 
     policy = Policy.from_checkpoint(make_tiny_checkpoint(str(tmp_path / "tiny")))
     served = policy.cfg

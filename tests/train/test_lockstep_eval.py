@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from xr1_policy_node.eval.lockstep import (
+from xr1_policy_node.sim_loop.eval.lockstep import (
     LockstepOptions,
     LockstepOutcome,
     checkpoint_with_noise,
@@ -16,7 +16,7 @@ from xr1_policy_node.eval.lockstep import (
     jerk_figures,
     summary_table,
 )
-from xr1_policy_node.eval.run import MILESTONES
+from xr1_policy_node.sim_loop.eval.run import MILESTONES
 
 ROOT = Path(__file__).resolve().parents[2]
 CKPT = ROOT / "checkpoints/xr1-small"

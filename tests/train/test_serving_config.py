@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from xr1_msgs_py.params import load_params
-from xr1_policy_node.eval.run import EvalOptions
 from xr1_policy_node.runtime.config import NodeConfig
+from xr1_policy_node.sim_loop.eval.run import EvalOptions
 
 ROOT = Path(__file__).resolve().parents[2]
 

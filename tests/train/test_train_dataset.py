@@ -199,7 +199,7 @@ def test_all_targets_records_each_scene_once_per_cube(tmp_path):
     from conftest import SIM_SMALL
 
     from sim_bridge.config import load_config
-    from xr1_policy_node.data.record import DemoOptions, record_demos
+    from xr1_policy_node.sim_loop.record import DemoOptions, record_demos
 
     results = record_demos(load_config(SIM_SMALL), [7], tmp_path, DemoOptions(max_frames=3),
                            progress=False, all_targets=True)

@@ -26,7 +26,7 @@ from pathlib import Path
 import pytest
 
 from xr1_policy_node import served
-from xr1_policy_node.eval.run import EvalOptions, evaluate, summarise, table
+from xr1_policy_node.sim_loop.eval.run import EvalOptions, evaluate, summarise, table
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]

@@ -8,11 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
-
-from xr1_policy_node.eval.run import parse_seeds
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -39,45 +35,15 @@ def main(argv: list[str] | None = None) -> int:
     ins.add_argument("paths", nargs="+")
     args = parser.parse_args(argv)
 
-    if args.cmd == "record" and args.workers > 1:
-        return _record_in_parallel(args)
-    if args.cmd == "record":
-        from sim_bridge.config import load_config
+    if args.cmd == "record":  # the sim in the loop: xr1_policy_node/sim_loop/record.py
+        from xr1_policy_node.sim_loop.record import record_command
 
-        from .record import DemoOptions, record_demos
-
-        results = record_demos(load_config(args.sim_config), list(parse_seeds(args.seeds)), args.out,
-                               DemoOptions(noise_m=args.noise, expert=args.expert,
-                                           max_frames=args.max_frames),
-                               all_targets=args.all_targets)
-        ok = sum(r.success for r in results)
-        print(f"recorded {len(results)} episodes into {args.out}: {ok} succeeded, "
-              f"{sum(r.dropped for r in results)} messages dropped")
-        return 0
+        return record_command(args)
     from .reader import read_demos
 
     demos = read_demos(args.paths, progress=True, keep=False)
     print(json.dumps(demos.report(), indent=2))
     return 0
-
-
-def _record_in_parallel(args) -> int:
-    """Split the seeds over `workers` child recorders. Each gets a domain id of its own: the
-    driver and recorder of one process use the bridge's topic names, so two recorders on one
-    domain would record each other's frames. A bag depends only on its seed, so the result is
-    the same as one process recording them all."""
-    seeds = list(parse_seeds(args.seeds))
-    parts = [seeds[i::args.workers] for i in range(args.workers)]
-    base = int(os.environ.get("ROS_DOMAIN_ID", "0"))
-    procs = []
-    for i, part in enumerate(p for p in parts if p):
-        cmd = ["record", "--sim-config", args.sim_config, "--seeds", ",".join(map(str, part)),
-               "--out", args.out, "--noise", repr(args.noise), "--expert", args.expert,
-               "--max-frames", str(args.max_frames), *(["--all-targets"] if args.all_targets else [])]
-        env = dict(os.environ, ROS_DOMAIN_ID=str((base + 1 + i) % 100))
-        procs.append(subprocess.Popen([sys.executable, "-m", "xr1_policy_node.data", *cmd], env=env))
-    codes = [p.wait() for p in procs]
-    return max(codes)
 
 
 if __name__ == "__main__":

@@ -23,9 +23,15 @@ import numpy as np
 
 from xr1_policy_node.kinematics.codec import ActionCodec
 from xr1_policy_node.kinematics.description import RobotDescription
+from xr1_policy_node.recording.demo_format import (
+    CAMERA_TOPICS,
+    CHUNK_TOPIC,
+    EXEC_EVERY,
+    INSTRUCTION_TOPIC,
+    MILESTONES_TOPIC,
+)
 
 from .committed import executing_continuations
-from .record import CAMERA_TOPICS, CHUNK_TOPIC, EXEC_EVERY, INSTRUCTION_TOPIC, MILESTONES_TOPIC
 
 DEFAULT_ROBOT = Path(__file__).resolve().parents[2] / "config/robots/xr1_bimanual/robot.yaml"
 REQUIRED_TOPICS = (*CAMERA_TOPICS.values(), INSTRUCTION_TOPIC, CHUNK_TOPIC)

@@ -1,1 +1,2 @@
-"""Sim-in-the-loop evaluation of a policy checkpoint served by the policy node (issue 8)."""
+"""`python -m xr1_policy_node.eval`: the name users type for the sim-in-the-loop evaluation,
+which lives with the other tools that drive the sim (xr1_policy_node/sim_loop/eval/)."""

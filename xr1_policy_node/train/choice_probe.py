@@ -33,7 +33,7 @@ from collections import Counter
 
 import numpy as np
 
-from xr1_policy_node.data.record import scene_of
+from xr1_policy_node.recording.demo_format import scene_of
 
 
 def ee_position_slices(robot_yaml=None) -> dict[str, slice]:

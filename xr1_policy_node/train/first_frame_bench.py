@@ -174,8 +174,8 @@ class Bench:
         `cubes` (flow only), the rows choice_probe.cube_figures takes are appended to it."""
         import torch
 
-        from xr1_policy_node.data.record import scene_of
         from xr1_policy_node.data.view_questions import named_colour
+        from xr1_policy_node.recording.demo_format import scene_of
 
         from .choice_probe import moving_arm
 

@@ -16,7 +16,11 @@ the data also shows the expert correcting from states slightly off its plan (DAR
 
 from __future__ import annotations
 
+import argparse
 import json
+import os
+import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,26 +28,24 @@ from pathlib import Path
 import numpy as np
 
 from sim_bridge.commands import TrajectoryPoint
-from sim_bridge.config import SimConfig
-from xr1_msgs_py import topics
+from sim_bridge.config import SimConfig, load_config
 from xr1_msgs_py.matching import wait_for_subscribers
 from xr1_policy_node.kinematics.names import CAMERA_FRAME_IDS, CAMERAS
+from xr1_policy_node.recording.demo_format import (
+    CAMERA_TOPICS,
+    CHUNK_TOPIC,
+    EXEC_EVERY,
+    INSTRUCTION_TOPIC,
+    JOINT_STATES_TOPIC,
+    MILESTONES_TOPIC,
+    TASK_TOPIC,
+    bag_name,
+)
+from xr1_policy_node.sim_loop.eval.run import parse_seeds
 
 LAYOUT_VERSION = "1"
 GRIPPER_PHASES = ("close", "settle", "open")  # expert phases in which the fingers act
 EXPERT_SOURCE = "scripted_expert"
-EXEC_EVERY = 5  # the robot executes every k-th chunk (5 frames at 15 Hz = 1/3 s)
-# Topics a demonstration holds (the bridge's and the chunk topic); the reader requires them.
-CHUNK_TOPIC = "/xr1/action_chunk"
-JOINT_STATES_TOPIC = "/joint_states"
-INSTRUCTION_TOPIC = "/instruction"
-TASK_TOPIC = "/" + topics.SIM_TASK
-MILESTONES_TOPIC = "/" + topics.SIM_MILESTONES
-CAMERA_TOPICS = {
-    "ego": "/camera/ego/image_raw",
-    "left_wrist": "/camera/left_wrist/image_raw",
-    "right_wrist": "/camera/right_wrist/image_raw",
-}
 
 
 @dataclass(frozen=True)
@@ -317,22 +319,6 @@ def _task_fields(cfg: SimConfig) -> dict[str, float]:
     return {n: getattr(cfg, n) for n in names}
 
 
-def bag_name(seed: int, target: str | None = None) -> str:
-    """A demonstration's bag directory: `demo_<seed>`, or `demo_<seed>_<colour>` for one of a
-    scene's recordings per cube (`--all-targets`)."""
-    return f"demo_{seed:06d}" + (f"_{target}" if target else "")
-
-
-def scene_of(bag: Path | str) -> str:
-    """The scene a bag shows, its `bag_name` less the colour (a bag directory or its .mcap)."""
-    from sim_bridge.task import COLORS
-
-    path = Path(bag)
-    name = path.parent.name if path.suffix == ".mcap" else path.name
-    stem, _, colour = name.rpartition("_")
-    return stem if colour in COLORS else name
-
-
 def record_demos(cfg: SimConfig, seeds: list[int], out_dir: Path | str,
                  options: DemoOptions | None = None, progress: bool = True,
                  all_targets: bool = False) -> list[DemoResult]:
@@ -364,3 +350,36 @@ def record_demos(cfg: SimConfig, seeds: list[int], out_dir: Path | str,
     finally:
         rec.close()
     return results
+
+
+def record_command(args: argparse.Namespace) -> int:
+    """`python -m xr1_policy_node.data record ...` (its arguments are parsed there)."""
+    if args.workers > 1:
+        return _record_in_parallel(args)
+    results = record_demos(load_config(args.sim_config), list(parse_seeds(args.seeds)), args.out,
+                           DemoOptions(noise_m=args.noise, expert=args.expert,
+                                       max_frames=args.max_frames),
+                           all_targets=args.all_targets)
+    ok = sum(r.success for r in results)
+    print(f"recorded {len(results)} episodes into {args.out}: {ok} succeeded, "
+          f"{sum(r.dropped for r in results)} messages dropped")
+    return 0
+
+
+def _record_in_parallel(args) -> int:
+    """Split the seeds over `workers` child recorders. Each gets a domain id of its own: the
+    driver and recorder of one process use the bridge's topic names, so two recorders on one
+    domain would record each other's frames. A bag depends only on its seed, so the result is
+    the same as one process recording them all."""
+    seeds = list(parse_seeds(args.seeds))
+    parts = [seeds[i::args.workers] for i in range(args.workers)]
+    base = int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    procs = []
+    for i, part in enumerate(p for p in parts if p):
+        cmd = ["record", "--sim-config", args.sim_config, "--seeds", ",".join(map(str, part)),
+               "--out", args.out, "--noise", repr(args.noise), "--expert", args.expert,
+               "--max-frames", str(args.max_frames), *(["--all-targets"] if args.all_targets else [])]
+        env = dict(os.environ, ROS_DOMAIN_ID=str((base + 1 + i) % 100))
+        procs.append(subprocess.Popen([sys.executable, "-m", "xr1_policy_node.data", *cmd], env=env))
+    codes = [p.wait() for p in procs]
+    return max(codes)

@@ -19,7 +19,7 @@ from xr1_msgs_py.matching import wait_for_subscribers
 from xr1_policy_node import served
 from xr1_policy_node.harness import Children
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 MILESTONES = ("reached", "grasped", "lifted", "placed")
 
 
