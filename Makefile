@@ -103,8 +103,9 @@ eval: setup       ## 2 x 20 held-out seeds of the full task (config/sim.yaml), s
 eval-small: setup ## 20 held-out seeds of the two-slot task (checkpoints/sim_small.yaml) with checkpoints/xr1-small -> build/eval_small
 	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --phrasings all --out build/eval_small
 
-lint: setup
+lint: setup       ## ruff, and the import layers of pyproject.toml ([tool.importlinter], docs/ARCHITECTURE.md)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/lint-imports
 
 clean:
 	rm -rf build $(VENV)
