@@ -42,7 +42,7 @@ class EvalOptions:
     settle_s: float = 0.3  # sim s after `placed` before the next reset
     startup_timeout_s: float = 180.0
     torch_threads: int = 1  # OMP threads of the node's inference (2+ spin on a busy machine)
-    phrasings: str = ""  # instruction wording set for the bridge (sim_bridge/task.py); "": the config's
+    phrasings: str = ""  # instruction wording set for the bridge (sim_bridge/phrasings.py); "": the config's
     log_dir: str = "build/eval/logs"
 
 
