@@ -11,6 +11,11 @@ from xr1_msgs_py import docs_tables, topics
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
+# generated params table -> (the dataclass it documents, the params file it describes)
+PARAM_TABLES = {
+    "node_params": ("xr1_policy_node.runtime.config:NodeConfig", "config/node.yaml"),
+    "sim_params": ("sim_bridge.config:SimConfig", "config/sim.yaml"),
+}
 
 
 def test_generated_tables_match_the_code():
@@ -27,8 +32,9 @@ def test_every_documented_topic_is_a_default_of_the_stack():
 
 def test_params_files_set_only_documented_fields():
     text = README.read_text()
-    for name, (_, _, params_file) in docs_tables.PARAM_TABLES.items():
-        block = text.split(f"<!-- BEGIN generated:{name} -->")[1].split("<!-- END")[0]
+    assert docs_tables.blocks(text) == {"topics": "", **{n: c for n, (c, _) in PARAM_TABLES.items()}}
+    for name, (cls, params_file) in PARAM_TABLES.items():
+        block = text.split(f"<!-- BEGIN generated:{name} {cls} -->")[1].split("<!-- END")[0]
         documented = set(re.findall(r"^\| `(\w+)` \|", block, re.M))
         (node_section,) = yaml.safe_load((ROOT / params_file).read_text()).values()
         assert set(node_section["ros__parameters"]) <= documented, params_file

@@ -6,7 +6,7 @@ bytes (no deserialisation), at its recorded time relative to the first message, 
 (40 without a value, as rosbag2), for use_sim_time nodes. Publishers take the recorded QoS
 when all recorded offers agree (metadata.yaml), else reliable + volatile, as rosbag2.
 
-The file is read by xr1's recording reader (xr1_policy_node.recording), which also reads a
+The file is read by xr1's bag reader (xr1_msgs_py.bag), which also reads a
 truncated or torn bag up to its last readable record: play then sends what is readable,
 prints on stderr where and why reading stopped, and exits 0, as ros2 bag play warns and
 goes on; exit 1 only when nothing at all is readable. Messages are played in file order

@@ -1,9 +1,14 @@
 """Markdown tables of the stack's topics and parameters, generated from the code.
 
-The README embeds them between `<!-- BEGIN generated:NAME -->` / `<!-- END generated:NAME -->`
+The README embeds them between `<!-- BEGIN generated:NAME ... -->` / `<!-- END generated:NAME -->`
 markers; `python -m xr1_msgs_py.docs_tables --write README.md` refreshes them and a test
 checks that the README matches the code. A field's description is the comment written
 beside it, or the comment lines right above it, in the dataclass source.
+
+A block names what it shows: `<!-- BEGIN generated:topics -->` the stack's topics,
+`<!-- BEGIN generated:NAME MODULE:CLASS -->` the fields of a params dataclass. The document
+names the class (as `python -m pydoc NAME` is told one), so the message layer names nothing of
+the packages above it.
 """
 
 from __future__ import annotations
@@ -18,11 +23,9 @@ import sys
 import tokenize
 from pathlib import Path
 
-# table name -> (module, dataclass, params file it describes)
-PARAM_TABLES = {
-    "node_params": ("xr1_policy_node.runtime.config", "NodeConfig", "config/node.yaml"),
-    "sim_params": ("sim_bridge.config", "SimConfig", "config/sim.yaml"),
-}
+# A generated block: its name, the MODULE:CLASS of a params table (none for `topics`), its body.
+BLOCK = re.compile(r"(<!-- BEGIN generated:(\w+)(?: ([\w.]+):(\w+))? -->\n).*?"
+                   r"(<!-- END generated:\2 -->)", re.S)
 
 
 def field_comments(cls: type) -> dict[str, str]:
@@ -59,8 +62,7 @@ def _cell(value: object) -> str:
     return str(value).replace("|", "\\|")
 
 
-def param_table(module: str, cls_name: str) -> str:
-    cls = getattr(importlib.import_module(module), cls_name)
+def param_table(cls: type) -> str:
     comments = field_comments(cls)
     rows = ["| parameter | type | default | meaning |", "|---|---|---|---|"]
     hints = inspect.get_annotations(cls, eval_str=True)
@@ -84,22 +86,27 @@ def topic_table() -> str:
     return "\n".join(rows)
 
 
-def tables() -> dict[str, str]:
-    out = {"topics": topic_table()}
-    for name, (module, cls_name, _) in PARAM_TABLES.items():
-        out[name] = param_table(module, cls_name)
-    return out
+def blocks(text: str) -> dict[str, str]:
+    """Generated block name -> MODULE:CLASS it documents ("" for `topics`)."""
+    return {m.group(2): f"{m.group(3)}:{m.group(4)}" if m.group(3) else ""
+            for m in BLOCK.finditer(text)}
 
 
-def render(text: str, generated: dict[str, str]) -> str:
+def render(text: str) -> str:
     """`text` with every generated block replaced by its current content."""
-    for name, body in generated.items():
-        pattern = re.compile(
-            rf"(<!-- BEGIN generated:{name} -->\n).*?(<!-- END generated:{name} -->)", re.S)
-        if not pattern.search(text):
-            raise ValueError(f"no '<!-- BEGIN generated:{name} -->' block in the document")
-        text = pattern.sub(lambda m, body=body: m.group(1) + body + "\n" + m.group(2), text)
-    return text
+    def block(m: re.Match) -> str:
+        name, module, cls_name = m.group(2), m.group(3), m.group(4)
+        if module:
+            body = param_table(getattr(importlib.import_module(module), cls_name))
+        elif name == "topics":
+            body = topic_table()
+        else:
+            raise ValueError(f"generated block {name!r} names no MODULE:CLASS to document")
+        return m.group(1) + body + "\n" + m.group(5)
+
+    if not BLOCK.search(text):
+        raise ValueError("no '<!-- BEGIN generated:NAME -->' block in the document")
+    return BLOCK.sub(block, text)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -108,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--write", action="store_true", help="rewrite the blocks in place")
     args = parser.parse_args(argv)
     old = args.document.read_text()
-    new = render(old, tables())
+    new = render(old)
     if args.write:
         args.document.write_text(new)
         return 0
