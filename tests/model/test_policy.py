@@ -154,6 +154,19 @@ def test_sampled_noise_two_inferences_of_one_observation_differ_and_are_finite(p
     assert np.abs(a[3:] - b[3:]).max() > 1e-4  # ... the rest is a new sample
 
 
+def test_reseed_restarts_the_noise_of_unseeded_requests(policy, cfg):
+    """Lock-step evaluation reseeds per episode: an episode's chunks then do not depend on
+    how many requests the episodes before it made."""
+    obs = make_obs(cfg, 9)
+    policy.reseed(5)
+    a = policy.infer(obs, "go").actions
+    policy.infer(obs, "go")  # another episode's requests in between
+    policy.reseed(5)
+    b = policy.infer(obs, "go").actions
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, policy.infer(obs, "go").actions)
+
+
 def test_noise_scale_zero_is_one_deterministic_chunk_per_observation(cfg, tokenizer):
     from xr1_policy_node.model.config import ConfigError
 

@@ -38,14 +38,22 @@ def publish_cli(topic: str, type_: str, yaml_value: str, timeout: float = 60.0,
                     "--once", "-w", str(subscribers)], cwd=ROOT, check=True, timeout=timeout)
 
 
-def wait_until(pred, timeout: float, what: str, period: float = 0.05):
+def happens_within(pred, timeout: float, period: float = 0.05):
+    """pred()'s first truthy value within `timeout` s, else None (for outcomes a test counts)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         value = pred()
         if value:
             return value
         time.sleep(period)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+    return None
+
+
+def wait_until(pred, timeout: float, what: str, period: float = 0.05):
+    value = happens_within(pred, timeout, period)
+    if not value:
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+    return value
 
 
 class OwnContextNode:

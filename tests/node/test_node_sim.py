@@ -6,7 +6,15 @@ import time
 
 import numpy as np
 import pytest
-from node_helpers import Listener, bridge_args, node_args, publish_cli, status_summary, wait_until
+from node_helpers import (
+    Listener,
+    bridge_args,
+    happens_within,
+    node_args,
+    publish_cli,
+    status_summary,
+    wait_until,
+)
 
 from xr1_policy_node.kinematics import RobotDescription
 from xr1_policy_node.kinematics.names import ROBOT_YAML
@@ -176,14 +184,16 @@ def _check_splices_on_node_clock(cmds) -> int:
 
 def test_split_mode_expert_chunks_complete_pick_and_place(procs, probe):
     """The bridge's scripted expert publishes /xr1/action_chunk; the node (executor role, on
-    sim time) executes them, 20 seeded episodes at real time (~12 s each; at 2x, on a slow
-    2-core machine, the commands' 20 ms lead ran out in delivery and the bridge rejected them;
-    set XR1_EXPERT_EPISODES for fewer). No cameras: the expert reads the sim state and the
-    executor role takes no images, so rendering would only load the machine.
-    bench/node_expert_eval.py runs the same loop standalone."""
+    sim time) executes them over DDS in real time: 3 seeded episodes (~12 s each; at 2x, on a
+    slow 2-core machine, the commands' 20 ms lead ran out in delivery and the bridge rejected
+    them). What only real time shows is asserted here: chunks delivered and spliced within the
+    joint limits, episodes completed. The expert's success rate is a statistic, measured on 20
+    episodes through the same execution path without the clock (tests/sim/test_expert.py,
+    >= 18 / 20) and by bench/node_expert_eval.py through this loop. No cameras: the expert
+    reads the sim state and the executor role takes no images."""
     import os
 
-    n = int(os.environ.get("XR1_EXPERT_EPISODES", "20"))
+    n = int(os.environ.get("XR1_EXPERT_EPISODES", "3"))
     bridge = procs("bridge", bridge_args("--speed", "1", "--no-cameras", "--ros-args", "-p",
                                          "expert_enabled:=true"))
     node = procs("node", node_args("--role", "executor"))
@@ -195,22 +205,18 @@ def test_split_mode_expert_chunks_complete_pick_and_place(procs, probe):
         t_ep = time.monotonic()
         probe.success = None
         publish_cli("/sim/reset", "std_msgs/msg/String", f"{{data: '{{\"seed\": {seed}}}'}}")
-        ok = False
-        try:
-            # The expert needs about 12 s; the bridge has no time limit, so one is set here.
-            wait_until(lambda: probe.success is True, 45, f"success of episode {seed}")
-            ok = True
-        except AssertionError:
-            pass
-        results.append(ok)
+        # The expert needs about 12 s; the bridge has no time limit, so one is set here.
+        results.append(bool(happens_within(lambda: probe.success is True, 45)))
         walls.append(time.monotonic() - t_ep)
         assert node.alive() and bridge.alive(), node.log()[-2000:]
     s = probe.last_status()
     print(f"expert via executor: {sum(results)}/{n} episodes succeeded, wall s per episode "
           f"{[round(w, 1) for w in walls]}; {status_summary(s)}")
-    assert sum(results) >= 0.9 * n, results
+    # The 20-episode version of this test (>= 18 / 20) passed in every CI run; one of 3 may
+    # miss when a loaded machine delays the chunks, as the old gate allowed 2 of 20.
+    assert sum(results) >= n - 1, results
     checked = _check_splices_on_node_clock(probe.commands_since(t_start))
-    assert checked > 500 and s.chunks_received > 20
+    assert checked > 100 * n and s.chunks_received > 5 * n
 
 
 def test_split_deployment_inference_node_and_executor_node(procs, probe, tiny_checkpoint):

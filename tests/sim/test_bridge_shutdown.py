@@ -33,11 +33,29 @@ def frames(node: SimBridgeNode):
 
 
 def test_a_frame_published_after_rclpy_shut_down_is_dropped_quietly(bridge):
+    import time
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Image
+
     node, context = bridge
     snap, images = frames(node)
-    node._publish_images(snap, images)  # live: publishes
+    key = next(iter(node.pub_images))
+    got: list = []
+    node.create_subscription(Image, node.pub_images[key].topic_name, got.append, qos_profile_sensor_data)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    deadline = time.monotonic() + 10.0
+    while not got and time.monotonic() < deadline:  # live: the frames reach a subscriber
+        node._publish_images(snap, images)
+        executor.spin_once(timeout_sec=0.05)
+    assert got and got[-1].height == 8 and got[-1].encoding == "rgb8"
+    executor.shutdown()
     context.shutdown()
-    node._publish_images(snap, images)  # the Ctrl-C gap: no error
+    with pytest.raises(Exception):  # noqa: B017,PT011 - the gap is real: a bare publish fails
+        node.pub_images[key].publish(got[-1])
+    node._publish_images(snap, images)  # the Ctrl-C gap: dropped, no error
 
 
 def test_a_publish_failure_on_a_live_context_still_raises(bridge):

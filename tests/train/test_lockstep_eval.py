@@ -1,4 +1,7 @@
-"""The lock-step evaluator: the node's runtime and the sim on one clock (eval/lockstep.py)."""
+"""The lock-step evaluator: the node's runtime and the sim on one clock (eval/lockstep.py).
+
+Its episodes with the committed checkpoints (milestones, the named cube, the clean prefix in
+steady state) are the success gates in test_train_served.py."""
 
 from __future__ import annotations
 
@@ -9,10 +12,8 @@ import numpy as np
 import pytest
 
 from xr1_policy_node.sim_loop.eval.lockstep import (
-    LockstepOptions,
     LockstepOutcome,
     checkpoint_with_noise,
-    evaluate,
     jerk_figures,
     summary_table,
 )
@@ -56,34 +57,3 @@ def test_summary_says_how_near_the_failures_came_on_which_arm_and_to_which_cube(
     assert cells[:2] == ["x", "1 / 4"]
     assert cells[6:8] == ["100", "1 / 3"]  # the failures' median closest; one on the expert's arm
     assert cells[8] == "1 / 3"  # one failure came nearer the other cube than the named one
-
-
-@pytest.mark.slow
-def test_committed_checkpoint_completes_an_episode_in_lock_step():
-    """The committed checkpoint on its two-slot task with the default node params (a clean
-    prefix of up to 6 committed actions, sampled noise 1: checkpoints/README.md), 0.1 s
-    modelled latency: seed 0 succeeds with every milestone, chunks spliced throughout."""
-    opt = LockstepOptions(str(CKPT), sim_config="checkpoints/sim_small.yaml",
-                          node_config="config/node.yaml", seeds=(0,), latency_s=0.1)
-    [o] = evaluate(opt, progress=lambda _: None)
-    assert o.success, o
-    assert all(o.milestones.values())
-    assert o.closest_mm < 40.0  # within the task's reach_distance of the cube
-    assert o.moved_arm == o.expert_arm
-    assert o.other_closest_mm > o.closest_mm + 50.0  # it went for the named cube
-    assert o.chunks >= 5 and np.isfinite(o.jerk_rms)
-    assert o.target in o.instruction.split()
-    # the model is handed a committed prefix: every chunk after the first has one (0.1 s of
-    # latency at 30 Hz covers 3 actions, plus the trigger margin)
-    assert min(o.prefix_steps[1:]) > 0 and max(o.prefix_steps) <= 6, o.prefix_steps
-
-
-@pytest.mark.slow
-def test_with_the_default_params_the_model_gets_a_clean_prefix_in_steady_state():
-    """config/node.yaml (max_prefix_steps 6), the served loop: the first request of an episode
-    has nothing committed, every later one hands the model 1..6 committed actions."""
-    opt = LockstepOptions(str(CKPT), sim_config="checkpoints/sim_small.yaml", seeds=(1,),
-                          latency_s=0.1, episode_s=4.0)
-    [o] = evaluate(opt, progress=lambda _: None)
-    assert len(o.prefix_steps) >= 4, o
-    assert 1 <= min(o.prefix_steps) and max(o.prefix_steps) <= 6, o.prefix_steps

@@ -66,6 +66,11 @@ class Policy:
         self._cached: tuple[bytes, object] | None = None  # (observation digest, Prefix)
         self._dim_mask = np.array(cfg.action_loss_mask, dtype=bool)
 
+    def reseed(self, seed: int) -> None:
+        """Restart the noise drawn for requests that bring no seed of their own."""
+        with self._lock:
+            self._gen.manual_seed(seed)
+
     @classmethod
     def from_checkpoint(cls, ckpt: Path | str, device: str = "cpu", dtype: str | None = None,
                         seed: int = 0) -> Policy:

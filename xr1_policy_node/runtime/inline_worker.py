@@ -63,6 +63,9 @@ class InlineWorker:
     def take_camera_events(self) -> list:
         return []  # images come with the requests
 
+    def reseed(self, seed: int) -> None:
+        self._runner.reseed(seed)
+
     def close(self, timeout: float = 0.0) -> None:
         self._job = None
 

@@ -233,6 +233,12 @@ class JobRunner:
         if hasattr(self._policy, "clock"):
             self._policy.clock = clock
 
+    def reseed(self, seed: int) -> None:
+        """Restart the model's noise stream (lock-step evaluation: an episode's chunks then
+        depend on its own seed, not on the episodes run before it); a scripted policy has none."""
+        if hasattr(self._policy, "reseed"):
+            self._policy.reseed(seed)
+
     def finish(self) -> JobResult | None:
         """The rest of a plan the last answer left incomplete (None when there is none)."""
         if self._rest is None:

@@ -134,6 +134,7 @@ def evaluate(opt: LockstepOptions, progress=print) -> list[LockstepOutcome]:
         try:
             for seed in opt.seeds:
                 worker.close()  # an answer of the previous episode is void
+                worker.reseed(seed)  # its noise is the seed's own, whichever episodes ran before
                 sup = WorkerSupervisor(lambda: worker, node_cfg.inference_timeout_s, 120.0)
                 ctl = Controller(replace(node_cfg, checkpoint=ckpt),
                                  MotionStage(desc, node_cfg.control_dt), sup)
