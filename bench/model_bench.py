@@ -17,11 +17,11 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from xr1_policy_node.model import NormStats, Observation, Policy, get_preset  # noqa: E402
-from xr1_policy_node.model.config import XR1Config  # noqa: E402
+from xr1_policy_node.model.config import CAMERAS, XR1Config  # noqa: E402
 from xr1_policy_node.model.modeling import TORCH_DTYPES, Prefix, XR1Model  # noqa: E402
 from xr1_policy_node.model.prompt import Preprocessor, load_tokenizer  # noqa: E402
 
-CAMS = ("ego", "left_wrist", "right_wrist")
+CAMS = CAMERAS  # ego, left_wrist, right_wrist (the camera table)
 REPEATS = 12
 THREADS = 1  # the shared 2-core CI box: one intra-op thread is the stable setting (see tests)
 

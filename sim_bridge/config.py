@@ -70,14 +70,14 @@ class SimConfig:
     lift_height: float = 0.05  # m above its start height for the `lifted` milestone
     reach_distance: float = 0.04  # m EE to cube centre for the `reached` milestone
 
-    # --- topics (every one can be remapped here) ---
+    # --- topics (every one can be remapped here; cameras: xr1_msgs_py.topics.CAMERA_TABLE) ---
     joint_states_topic: str = "joint_states"
     trajectory_topic: str = "joint_trajectory_controller/joint_trajectory"
     cmd_vel_topic: str = "cmd_vel"
     cmd_vel_stamped: bool = False  # take geometry_msgs/TwistStamped (Jazzy's mobile base controllers)
-    ego_camera_topic: str = "camera/ego/image_raw"
-    left_wrist_camera_topic: str = "camera/left_wrist/image_raw"
-    right_wrist_camera_topic: str = "camera/right_wrist/image_raw"
+    ego_camera_topic: str = topics.CAMERA_EGO
+    left_wrist_camera_topic: str = topics.CAMERA_LEFT_WRIST
+    right_wrist_camera_topic: str = topics.CAMERA_RIGHT_WRIST
     instruction_topic: str = "instruction"
     reset_topic: str = topics.SIM_RESET
     task_topic: str = topics.SIM_TASK
@@ -124,6 +124,10 @@ class SimConfig:
 
     def replace(self, **changes: object) -> SimConfig:
         return dataclasses.replace(self, **changes)
+
+    def camera_topics(self) -> dict[str, str]:
+        """Camera key -> image topic, one `<key>_camera_topic` field per camera of the table."""
+        return {c.key: getattr(self, f"{c.key}_camera_topic") for c in topics.CAMERA_TABLE}
 
 
 def load_config(path: str | Path | None) -> SimConfig:

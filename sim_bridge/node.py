@@ -81,8 +81,7 @@ class SimBridgeNode(Node):
         self.pub_instruction = (
             self.create_publisher(String, cfg.instruction_topic, INSTRUCTION_QOS)
             if cfg.publish_instruction else None)
-        topics = {"ego": cfg.ego_camera_topic, "left_wrist": cfg.left_wrist_camera_topic,
-                  "right_wrist": cfg.right_wrist_camera_topic}
+        topics = cfg.camera_topics()
         self.robot_state = self._robot_state(cfg, topics) if cfg.robot_state_enabled else None
         self._next_tf = -math.inf
         self._frame_ids = {k: cfg.frame_prefix + frame for k, frame in CAMERA_FRAME_IDS.items()}

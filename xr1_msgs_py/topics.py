@@ -6,15 +6,46 @@ Everything that belongs to one robot is relative, so `-r __ns:=/robot1` (or laun
 stay global, as ROS convention has them (remap `/clock` per simulator when several run).
 """
 
-CAMERA_EGO = "camera/ego/image_raw"
-CAMERA_LEFT_WRIST = "camera/left_wrist/image_raw"
-CAMERA_RIGHT_WRIST = "camera/right_wrist/image_raw"
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+def camera_info_topic(image_topic: str) -> str:
+    """`camera/ego/image_raw` -> `camera/ego/camera_info` (image_transport's convention)."""
+    head, _, _ = image_topic.rpartition("/")
+    return f"{head}/camera_info" if head else "camera_info"
+
+
+@dataclass(frozen=True)
+class Camera:
+    """One camera of the robot, under every name it goes by."""
+
+    key: str  # the view's key: Observation.images, the model config's cameras, prompt order
+    mjcf: str  # the MJCF camera (robot.xml) the sim renders it from
+    topic: str  # the image topic (relative; its camera_info beside it)
+    frame_id: str  # the image's header.frame_id (the optical frame in the URDF / TF)
+
+    @property
+    def info_topic(self) -> str:
+        return camera_info_topic(self.topic)
+
+
+# The one camera table: everything that names a camera reads it (kinematics.names.CAMERAS,
+# the model config's cameras, the sim bridge's topics and frame ids, the node's subscriptions,
+# the demonstration format). robot.yaml's `cameras:` holds the same (a test checks it).
+CAMERA_TABLE: tuple[Camera, ...] = (
+    Camera("ego", "ego_camera", "camera/ego/image_raw", "ego_camera_optical_frame"),
+    Camera("left_wrist", "left_wrist_camera", "camera/left_wrist/image_raw",
+           "left_wrist_camera_optical_frame"),
+    Camera("right_wrist", "right_wrist_camera", "camera/right_wrist/image_raw",
+           "right_wrist_camera_optical_frame"),
+)
 # Observation image keys (xr1_policy_node.model.Observation) -> camera topics.
-CAMERAS: dict[str, str] = {
-    "ego": CAMERA_EGO,
-    "left_wrist": CAMERA_LEFT_WRIST,
-    "right_wrist": CAMERA_RIGHT_WRIST,
-}
+CAMERAS: dict[str, str] = {c.key: c.topic for c in CAMERA_TABLE}
+CAMERA_EGO = CAMERAS["ego"]
+CAMERA_LEFT_WRIST = CAMERAS["left_wrist"]
+CAMERA_RIGHT_WRIST = CAMERAS["right_wrist"]
 JOINT_STATES = "joint_states"
 INSTRUCTION = "instruction"
 ESTOP = "xr1/estop"
@@ -38,14 +69,7 @@ SIM_SUCCESS = "sim/success"  # std_msgs/Bool, latched: the success detector's ve
 SIM_MILESTONES = "sim/milestones"  # std_msgs/String, latched: milestone JSON
 SIM_STATS = "sim/stats"  # std_msgs/String, 1 Hz: counters and real-time factor
 
-
-def camera_info_topic(image_topic: str) -> str:
-    """`camera/ego/image_raw` -> `camera/ego/camera_info` (image_transport's convention)."""
-    head, _, _ = image_topic.rpartition("/")
-    return f"{head}/camera_info" if head else "camera_info"
-
-
-CAMERA_INFOS: dict[str, str] = {key: camera_info_topic(t) for key, t in CAMERAS.items()}
+CAMERA_INFOS: dict[str, str] = {c.key: c.info_topic for c in CAMERA_TABLE}
 
 # topic -> message type, as `pkg/msg/Type` (what `topic pub/echo` accept).
 TYPES: dict[str, str] = {

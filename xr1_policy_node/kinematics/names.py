@@ -8,6 +8,8 @@ importing this module loads neither Pinocchio nor ruckig (kinematics/__init__.py
 
 from pathlib import Path
 
+from xr1_msgs_py.topics import CAMERA_TABLE
+
 ARMS: tuple[str, ...] = ("left", "right")
 
 BASE_JOINTS: tuple[str, ...] = ("base_x", "base_y", "base_yaw")
@@ -52,13 +54,10 @@ VELOCITY_ACTUATORS: tuple[str, ...] = BASE_JOINTS
 EE_SITES: dict[str, str] = {a: f"{a}_ee" for a in ARMS}
 BASE_SITE = "base_link"
 
-# Cameras (MJCF names) and the frame_ids of their images, keyed like Observation.images.
-CAMERAS: dict[str, str] = {
-    "ego": "ego_camera",
-    "left_wrist": "left_wrist_camera",
-    "right_wrist": "right_wrist_camera",
-}
-CAMERA_FRAME_IDS: dict[str, str] = {k: f"{v}_optical_frame" for k, v in CAMERAS.items()}
+# Cameras (MJCF names) and the frame_ids of their images, keyed like Observation.images: views
+# of the one camera table (xr1_msgs_py.topics.CAMERA_TABLE, with the topics).
+CAMERAS: dict[str, str] = {c.key: c.mjcf for c in CAMERA_TABLE}
+CAMERA_FRAME_IDS: dict[str, str] = {c.key: c.frame_id for c in CAMERA_TABLE}
 
 # The cubes of the pick-and-place scene (sim_bridge/assets/pick_place.xml: bodies `<colour>_cube`):
 # the sim's task names one as the target, and demonstration bags are named by it.

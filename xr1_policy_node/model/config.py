@@ -11,9 +11,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from xr1_policy_node.kinematics import names
+from xr1_msgs_py.topics import CAMERA_TABLE
 
-CAMERAS: tuple[str, ...] = tuple(names.CAMERAS)  # the robot's camera keys, in prompt order
+CAMERAS: tuple[str, ...] = tuple(c.key for c in CAMERA_TABLE)  # the robot's views, prompt order
 ACTION_KINDS: frozenset[str] = frozenset(
     {"ee_delta_pos", "ee_delta_rot", "gripper_abs", "gripper_delta", "base_vel", "joint_delta",
      "joint_abs", "unused"}

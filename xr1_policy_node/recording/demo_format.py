@@ -15,16 +15,12 @@ from xr1_policy_node.kinematics.names import CUBE_COLORS
 
 EXEC_EVERY = 5  # the robot executes every k-th chunk (5 frames at 15 Hz = 1/3 s)
 # Topics a demonstration holds (the bridge's and the chunk topic); the reader requires them.
-CHUNK_TOPIC = "/xr1/action_chunk"
-JOINT_STATES_TOPIC = "/joint_states"
-INSTRUCTION_TOPIC = "/instruction"
+CHUNK_TOPIC = "/" + topics.ACTION_CHUNK
+JOINT_STATES_TOPIC = "/" + topics.JOINT_STATES
+INSTRUCTION_TOPIC = "/" + topics.INSTRUCTION
 TASK_TOPIC = "/" + topics.SIM_TASK
 MILESTONES_TOPIC = "/" + topics.SIM_MILESTONES
-CAMERA_TOPICS = {
-    "ego": "/camera/ego/image_raw",
-    "left_wrist": "/camera/left_wrist/image_raw",
-    "right_wrist": "/camera/right_wrist/image_raw",
-}
+CAMERA_TOPICS = {c.key: "/" + c.topic for c in topics.CAMERA_TABLE}  # key -> /camera/<key>/image_raw
 
 
 def bag_name(seed: int, target: str | None = None) -> str:

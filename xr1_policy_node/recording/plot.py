@@ -23,13 +23,14 @@ import numpy as np  # noqa: E402
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from xr1_msgs_py import topics  # noqa: E402
 from xr1_msgs_py.bag.reader import InspectReport, _Walk, mcap_file  # noqa: E402
 from xr1_msgs_py.bag.schema import SEPARATOR, normalise_type  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_ROBOT = REPO_ROOT / "config" / "robots" / "xr1_bimanual" / "robot.yaml"
-STATUS, CHUNK, JOINTS = "/xr1/status", "/xr1/action_chunk", "/joint_states"
-COMMAND, EGO = "/joint_trajectory_controller/joint_trajectory", "/camera/ego/image_raw"
+STATUS, CHUNK, JOINTS = "/" + topics.STATUS, "/" + topics.ACTION_CHUNK, "/" + topics.JOINT_STATES
+COMMAND, EGO = "/" + topics.JOINT_TRAJECTORY, "/" + topics.CAMERA_EGO
 
 
 @dataclass

@@ -16,8 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# Observation image keys of the model, in prompt order.
-CAMERA_KEYS = ("ego", "left_wrist", "right_wrist")
+from xr1_msgs_py.topics import CAMERA_TABLE
+
+# Observation image keys of the model, in prompt order (the camera table's).
+CAMERA_KEYS: tuple[str, ...] = tuple(c.key for c in CAMERA_TABLE)
 JOINT_STATE_SOURCE = "joint_states"
 STATE_HISTORY = 200  # joint states kept to match camera stamps (2 s at 100 Hz)
 
