@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from xr1_policy_node.harness import Child
+from xr1_policy_node.harness import Child, SpinningNode
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -37,19 +37,15 @@ WINDOW_S = float(os.environ.get("XR1_NODE_BENCH_WINDOW_S", "20"))
 ONLY = os.environ.get("XR1_NODE_BENCH_CASES", "")
 
 
-class _Probe:
+class _Probe(SpinningNode):
     def __init__(self) -> None:
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
         from trajectory_msgs.msg import JointTrajectory
         from xr1_msgs.msg import PolicyStatus
 
         from xr1_msgs_py import qos, topics
 
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("xr1_node_bench_probe", context=self.ctx)
+        super().__init__("xr1_node_bench_probe")
         self.cmd_times: list[float] = []
         self.status_time = 0.0
         self.status = None
@@ -60,17 +56,7 @@ class _Probe:
         self.node.create_subscription(PolicyStatus, topics.STATUS, self._status, qos.STATUS_QOS)
         self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._diag,
                                       qos.DIAGNOSTICS_QOS)
-        self.exe = SingleThreadedExecutor(context=self.ctx)
-        self.exe.add_node(self.node)
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self) -> None:
-        while self.ctx.ok():
-            try:
-                self.exe.spin_once(timeout_sec=0.05)
-            except Exception:
-                return
+        self.start()
 
     def _cmd(self, _m) -> None:
         with self.lock:
@@ -82,11 +68,6 @@ class _Probe:
     def _diag(self, m) -> None:
         if m.status:
             self.diag = {kv.key: kv.value for kv in m.status[0].values}
-
-    def close(self) -> None:
-        self.node.destroy_node()
-        self.ctx.try_shutdown()
-
 
 def _wait(pred, timeout: float) -> bool:
     end = time.monotonic() + timeout

@@ -111,3 +111,43 @@ def exit_on_signals() -> None:
 
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, leave)
+
+
+class SpinningNode:
+    """An rclpy node in a context of its own, spun by a daemon thread: the listening half of
+    the demo, the evaluation, the benches and the tests. Make subscriptions and publishers on
+    `.node`, then `start()`. A DDS participant carries one type per topic, so a listener of
+    another type than the graph's for the same topic needs a SpinningNode of its own."""
+
+    def __init__(self, name: str, namespace: str | None = None) -> None:
+        import threading
+
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node(name, namespace=namespace, context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+
+    def start(self) -> SpinningNode:
+        self.thread.start()
+        return self
+
+    def _spin(self) -> None:
+        while self.ctx.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - the context shut down under us at close
+                return
+
+    def close(self) -> None:
+        # The executor first: a daemon thread still inside spin_once when the interpreter
+        # exits aborts the process ("terminate called without an active exception").
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.ctx.try_shutdown()
+        if self.thread.is_alive():
+            self.thread.join(timeout=5)

@@ -6,65 +6,44 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import threading
 import time
 
 import pytest
 from msgs_helpers import ROOT, cli_args
 
+from xr1_policy_node.harness import SpinningNode
 from xr1_policy_node.recording import BagWriter, inspect
 
 T0 = 1_000_000_000_000  # bag time of the first message [ns]
 WAIT = ("--wait-for-subscribers", "30", "--delay", "0.2")
 
 
-class Listener:
-    """rclpy subscriptions in a context of their own, spun by a thread; (receive time, msg)."""
+class Listener(SpinningNode):
+    """Subscriptions in a context of their own, spun by a thread; (receive time, msg)."""
 
     def __init__(self) -> None:
-        import rclpy
         from geometry_msgs.msg import Twist
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile
+        from rosgraph_msgs.msg import Clock
         from std_msgs.msg import String
 
         from xr1_msgs_py.qos import CLOCK_QOS
 
         deep = QoSProfile(depth=1000)  # reliable: keeps a fast replay's burst
-
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("bag_test_listener", context=self.ctx)
+        super().__init__("bag_test_listener")
         self.got: dict[str, list] = {"/bag/chatter": [], "/bag/twist": [], "/clock": []}
         for topic, cls in [("/bag/chatter", String), ("/bag/twist", Twist)]:
             self.node.create_subscription(cls, topic, self._keep(topic), deep)
-        from rosgraph_msgs.msg import Clock
-
         self.node.create_subscription(Clock, "/clock", self._keep("/clock"), CLOCK_QOS)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
+        self.start()
 
     def _keep(self, topic: str):
         return lambda msg: self.got[topic].append((time.monotonic(), msg))
-
-    def _spin(self) -> None:
-        while self.ctx.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # context shut down at teardown
-                return
 
     def clear(self) -> None:
         for received in self.got.values():
             received.clear()
 
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.ctx.try_shutdown()
-        self.thread.join(timeout=5)
 
 
 @pytest.fixture(scope="module")

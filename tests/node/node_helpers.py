@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from xr1_policy_node.harness import Child
+from xr1_policy_node.harness import Child, SpinningNode
 
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
@@ -56,27 +56,8 @@ def wait_until(pred, timeout: float, what: str, period: float = 0.05):
     return value
 
 
-class OwnContextNode:
-    """An rclpy node in a context of its own, spun by a daemon thread. A DDS participant can
-    carry one type per topic, so a listener of another type needs its own."""
-
-    def __init__(self, name: str) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
-        self._ctx = rclpy.Context()
-        rclpy.init(context=self._ctx)
-        self.node = rclpy.create_node(name, context=self._ctx)
-        self._exec = SingleThreadedExecutor(context=self._ctx)
-        self._exec.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-
-    def _spin(self) -> None:
-        while self._ctx.ok():
-            try:
-                self._exec.spin_once(timeout_sec=0.05)
-            except Exception:  # context shut down under us at teardown
-                return
+class OwnContextNode(SpinningNode):
+    """A SpinningNode (xr1_policy_node.harness) with the tests' service and action helpers."""
 
     def on_executor(self, start_future):
         """Run `start_future()` on the spinning thread and return a future of its result.
@@ -86,7 +67,7 @@ class OwnContextNode:
         async def relay():
             return await start_future()
 
-        return self._exec.create_task(relay)
+        return self.executor.create_task(relay)
 
     def call(self, srv_type, service: str, request, timeout: float = 20.0,
              answer_timeout: float | None = None):
@@ -100,10 +81,6 @@ class OwnContextNode:
         finally:
             self.node.destroy_client(client)
 
-    def close(self) -> None:
-        self.node.destroy_node()
-        self._ctx.try_shutdown()
-        self._thread.join(timeout=5)
 
 
 class Probe(OwnContextNode):
@@ -134,7 +111,7 @@ class Probe(OwnContextNode):
         n.create_subscription(Bool, "/sim/success", self._on_success, qos.LATCHED_QOS)
         self.estop_pub = n.create_publisher(Bool, topics.ESTOP, qos.ESTOP_QOS)
         self.instruction_pub = n.create_publisher(String, topics.INSTRUCTION, qos.INSTRUCTION_QOS)
-        self._thread.start()
+        self.start()
 
     def _on_traj(self, m) -> None:
         p = m.points[0]
@@ -191,7 +168,7 @@ class Listener(OwnContextNode):
         super().__init__(f"xr1_test_listener_{os.getpid()}")
         self.msgs: list = []
         self.node.create_subscription(msg_type, topic, self.msgs.append, qos_profile)
-        self._thread.start()
+        self.start()
 
 
 def status_summary(s) -> str:

@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 
+from xr1_policy_node.harness import SpinningNode
 from xr1_policy_node.kinematics import RobotDescription
 from xr1_policy_node.kinematics.names import ROBOT_YAML
 from xr1_policy_node.runtime.camera_feed import FRAMES_KEPT, FrameError, FrameInfo, FrameStore
@@ -38,16 +39,13 @@ def test_the_store_keeps_the_last_frames_by_seq_and_refuses_a_wrong_shape():
     assert FrameStore(("ego",), (*SHAPE, 3)).put("ego", np.zeros((*SHAPE, 3), np.uint8)) > seqs[-1]
 
 
-class _Publisher:
+class _Publisher(SpinningNode):
     def __init__(self, ns: str) -> None:
-        import rclpy
         from sensor_msgs.msg import Image
 
         from xr1_msgs_py import qos, topics
 
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("camera_feed_test_pub", namespace=ns, context=self.ctx)
+        super().__init__("camera_feed_test_pub", namespace=ns)  # publishes only: never started
         self.pubs = {k: self.node.create_publisher(Image, t, qos.SENSOR_QOS)
                      for k, t in topics.CAMERAS.items()}
         self.topics = {k: self.node.resolve_topic_name(t) for k, t in topics.CAMERAS.items()}
@@ -58,11 +56,6 @@ class _Publisher:
         msg = numpy_to_image(np.full((*shape, 3), value, np.uint8), "rgb8", stamp=stamp,
                              frame_id=key)
         self.pubs[key].publish(msg)
-
-    def close(self) -> None:
-        self.node.destroy_node()
-        self.ctx.try_shutdown()
-
 
 def _wait(pred, timeout: float = 30.0):
     end = time.monotonic() + timeout

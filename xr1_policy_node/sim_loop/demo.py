@@ -20,12 +20,11 @@ import shlex
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 from xr1_policy_node import served
-from xr1_policy_node.harness import Child, exit_on_signals
+from xr1_policy_node.harness import Child, SpinningNode, exit_on_signals
 
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
@@ -61,21 +60,17 @@ def _start(name: str, args: list[str], log_dir: Path) -> Child:
     return child
 
 
-class Monitor:
+class Monitor(SpinningNode):
     """Listens to /xr1/status, /sim/task, /sim/success and counts commands."""
 
     def __init__(self) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from std_msgs.msg import Bool, String
         from trajectory_msgs.msg import JointTrajectory
         from xr1_msgs.msg import PolicyStatus
 
         from xr1_msgs_py import qos, topics
 
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("xr1_demo_monitor", context=self.ctx)
+        super().__init__("xr1_demo_monitor")
         self.status = None
         self.task: dict = {}
         self.success = False
@@ -86,17 +81,7 @@ class Monitor:
         n.create_subscription(Bool, "/" + topics.SIM_SUCCESS, self._on_success, qos.LATCHED_QOS)
         n.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY, self._on_cmd,
                               qos.COMMAND_QOS)
-        self.exe = SingleThreadedExecutor(context=self.ctx)
-        self.exe.add_node(n)
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self) -> None:
-        while self.ctx.ok():
-            try:
-                self.exe.spin_once(timeout_sec=0.1)
-            except Exception:  # shutting down
-                return
+        self.start()
 
     def _on_status(self, m) -> None:
         self.status = m
@@ -112,14 +97,6 @@ class Monitor:
 
     def _on_cmd(self, _m) -> None:
         self.commands += 1
-
-    def close(self) -> None:
-        # Stop the spin thread before the interpreter exits: a daemon thread still inside
-        # spin_once at exit aborted the process ("terminate called without an active exception").
-        self.exe.shutdown()
-        self.node.destroy_node()
-        self.ctx.try_shutdown()
-        self.thread.join(timeout=2)
 
 
 def main(argv: list[str] | None = None) -> int:

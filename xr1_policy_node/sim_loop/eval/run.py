@@ -17,7 +17,7 @@ from pathlib import Path
 
 from xr1_msgs_py.matching import wait_for_subscribers
 from xr1_policy_node import served
-from xr1_policy_node.harness import Children
+from xr1_policy_node.harness import Children, SpinningNode
 
 ROOT = Path(__file__).resolve().parents[3]
 MILESTONES = ("reached", "grasped", "lifted", "placed")
@@ -57,15 +57,13 @@ class EpisodeOutcome:
     status: dict[str, float] = field(default_factory=dict)  # node latencies at episode end
 
 
-class _Monitor:
+class _Monitor(SpinningNode):
     """rclpy listener for /sim/task, /sim/milestones, /clock, /xr1/status; publishes resets.
 
     namespace ("/robot1"): the same topics under it (the bridge's clock remapped there too);
     status_topic: where that namespace's policy status is (relative to it)."""
 
     def __init__(self, namespace: str = "", status_topic: str = "") -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import String
         from xr1_msgs.msg import PolicyStatus
@@ -74,9 +72,7 @@ class _Monitor:
 
         ns = namespace.rstrip("/")
         status_topic = status_topic or topics.STATUS
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("xr1_eval" + ns.replace("/", "_"), context=self.ctx)
+        super().__init__("xr1_eval" + ns.replace("/", "_"))
         self.lock = threading.Lock()
         self.task: dict = {}
         self.milestones: dict = {}
@@ -92,10 +88,7 @@ class _Monitor:
         self.pub_reset = n.create_publisher(String, f"{ns}/{topics.SIM_RESET}", 10)
         self.pub_instruction = n.create_publisher(String, f"{ns}/{topics.INSTRUCTION}", INSTRUCTION_QOS)
         self._String = String
-        self.exe = SingleThreadedExecutor(context=self.ctx)
-        self.exe.add_node(n)
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
+        self.start()
 
     def _set(self, name: str, value: object) -> None:
         with self.lock:
@@ -104,13 +97,6 @@ class _Monitor:
     def get(self, name: str):
         with self.lock:
             return getattr(self, name)
-
-    def _spin(self) -> None:
-        while self.ctx.ok():
-            try:
-                self.exe.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - shutdown races end the spin thread
-                return
 
     def reset(self, seed: int, target: str = "") -> None:
         """target (a cube colour): that cube is named instead of the seed's draw."""
@@ -128,13 +114,6 @@ class _Monitor:
                                f"{match_timeout_s:.0f} s")
         pub.publish(self._String(data=text))
 
-    def close(self) -> None:
-        import rclpy
-
-        self.exe.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
-        self.thread.join(timeout=2)
 
 
 def _wait(pred, timeout_s: float, what: str, procs: Children) -> None:
