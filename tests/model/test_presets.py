@@ -12,7 +12,7 @@ import pytest
 
 from xr1_policy_node.model import DEFAULT_ACTION_LAYOUT, ConfigError, LayoutEntry, get_preset
 from xr1_policy_node.model.__main__ import main
-from xr1_policy_node.model.config import XR1Config
+from xr1_policy_node.model.config import LayoutError, XR1Config
 from xr1_policy_node.model.modeling import XR1Model
 
 
@@ -97,11 +97,19 @@ def test_config_round_trip_and_validation():
     assert XR1Config.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
     layout = list(DEFAULT_ACTION_LAYOUT)
     with pytest.raises(ConfigError, match="covered twice"):
-        cfg.replace(action_layout=(*layout, LayoutEntry("dup", 2, 4, "joint_delta")))
+        cfg.replace(action_layout=(*layout, LayoutEntry("dup", 2, 3, "joint_delta")))
     with pytest.raises(ConfigError, match=r"uncovered"):
         cfg.replace(action_layout=tuple(layout[:-1]))
-    with pytest.raises(ConfigError, match="kind"):
+    # an entry checks itself (kinematics' LayoutEntry, the codec's type); from a file it is a
+    # ConfigError like every other bad value
+    with pytest.raises(LayoutError, match="kind 'teleport' not in"):
         LayoutEntry("x", 0, 1, "teleport")
+    with pytest.raises(LayoutError, match="2 wide, kind joint_delta needs 1"):
+        LayoutEntry("x", 0, 2, "joint_delta")
+    bad = cfg.to_dict()
+    bad["action_layout"][0]["kind"] = "teleport"
+    with pytest.raises(ConfigError, match=r"action_layout\[left_ee_pos\]: kind 'teleport' not in"):
+        XR1Config.from_dict(bad)
     with pytest.raises(ConfigError, match="beyond action_dim"):
         cfg.replace(action_dim=18)
     with pytest.raises(ConfigError, match="step_dt"):

@@ -36,7 +36,7 @@ class ChunkTargets:
 
     ee: arm -> (H, 4, 4) unified-EE-frame poses (arms whose entries are masked are absent).
     gripper: arm -> (H,) finger opening in m. joints: joint -> (H,) absolute positions (reference
-    + delta). base_twist: (H, 3) vx, vy, wz in the base frame, or None when masked.
+    + delta for joint_delta, as given for joint_abs). base_twist: (H, 3) vx, vy, wz in the base frame, or None when masked.
     reference_ee: arm -> (4, 4) the reference poses the chunk is anchored to.
     issues: reason -> count of what decode had to repair (non-finite values held, rot6d
     renormalised, invalid rotations held); empty when the chunk was clean.
@@ -114,10 +114,11 @@ class ActionCodec:
                 arm = next((k for k, s in self.desc.arms.items() if s.gripper == e.joint), e.joint)
                 ref = q_ref[self.desc.index(e.joint)]
                 out.gripper[arm] = self._held(a[:, e.start] + ref, ref, e.name, issues)
-            elif e.kind == "joint_delta":
+            elif e.kind in ("joint_delta", "joint_abs"):
                 j = e.joint
                 ref = q_ref[self.desc.index(j)]
-                out.joints[j] = self._held(a[:, e.start] + ref, ref, e.name, issues)
+                target = a[:, e.start] + ref if e.kind == "joint_delta" else a[:, e.start]
+                out.joints[j] = self._held(target, ref, e.name, issues)
             elif e.kind == "base_vel":
                 tw = a[:, e.slice].copy()
                 bad = ~finite[:, e.slice].all(axis=1)
@@ -186,8 +187,9 @@ class ActionCodec:
                 if arm in targets.gripper:
                     ref = q_ref[self.desc.index(e.joint)] if e.kind == "gripper_delta" else 0.0
                     a[:, e.start] = targets.gripper[arm] - ref
-            elif e.kind == "joint_delta" and e.joint in targets.joints:
-                a[:, e.start] = targets.joints[e.joint] - q_ref[self.desc.index(e.joint)]
+            elif e.kind in ("joint_delta", "joint_abs") and e.joint in targets.joints:
+                ref = q_ref[self.desc.index(e.joint)] if e.kind == "joint_delta" else 0.0
+                a[:, e.start] = targets.joints[e.joint] - ref
             elif e.kind == "base_vel" and targets.base_twist is not None:
                 a[:, e.slice] = targets.base_twist
         return a

@@ -13,18 +13,33 @@ import numpy as np
 
 ROTATIONS = ("axis_angle", "rot6d")
 ROTATION_WIDTH = {"axis_angle": 3, "rot6d": 6}
-# Fixed widths per action kind; ee_delta_rot depends on the rotation parametrisation, and
-# `unused` (slots of a shared layout this robot lacks, e.g. the release's 60-dim vector) takes
-# any width and is always masked.
-ACTION_KIND_WIDTH = {
-    "ee_delta_pos": 3,
-    "ee_delta_rot": None,
-    "gripper_abs": 1,
-    "gripper_delta": 1,
-    "base_vel": 3,
-    "joint_delta": 1,
-    "unused": None,
+
+
+@dataclass(frozen=True)
+class ActionKind:
+    """What an action-layout entry of one kind holds, and what it must name."""
+
+    width: int | None  # None: ee_delta_rot's is the rotation's (3 or 6); unused: any width
+    needs: str | None  # "arm" or "joint": the LayoutEntry field an entry of this kind must set
+    meaning: str
+
+
+# The one table of action kinds: the model config (model/config.py) accepts exactly these and
+# the codec (codec.py) decodes and encodes each of them (tests/kinematics/test_action_kinds.py).
+ACTION_KINDS: dict[str, ActionKind] = {
+    "ee_delta_pos": ActionKind(3, "arm", "EE position in the reference EE frame [m]"),
+    "ee_delta_rot": ActionKind(None, "arm", "EE rotation from the reference (axis-angle or 6D)"),
+    "gripper_abs": ActionKind(1, "joint", "finger opening [m]"),
+    "gripper_delta": ActionKind(1, "joint", "finger opening change from the reference [m]"),
+    "base_vel": ActionKind(3, None, "base twist vx, vy, wz in the base frame [m/s, rad/s]"),
+    "joint_delta": ActionKind(1, "joint", "joint position change from the reference"),
+    "joint_abs": ActionKind(1, "joint", "joint position"),
+    # slots of a shared layout this robot lacks (e.g. the release's 60-dim vector): the codec
+    # takes them masked only
+    "unused": ActionKind(None, None, "nothing this robot has"),
 }
+# Fixed widths per action kind (None: see ActionKind.width), the older name of the table.
+ACTION_KIND_WIDTH: dict[str, int | None] = {k: v.width for k, v in ACTION_KINDS.items()}
 # joint_pos: one per joint; zero: padding of any width, always 0.
 STATE_KIND_WIDTH = {"ee_pos": 3, "ee_rot6d": 6, "ee_axis_angle": 3, "joint_pos": None, "zero": None}
 
@@ -37,17 +52,32 @@ class LayoutError(ValueError):
 class LayoutEntry:
     """One row of the action layout: `name` covers [start, stop) of the action vector.
 
-    arm: "left"/"right" for ee_* kinds; joint: the joint for gripper_abs / joint_delta.
-    masked: ignored by decode (and by the loss).
+    The one entry type of the robot description's layout (the codec) and the model config's
+    (XR1Config.action_layout). kind: one of ACTION_KINDS. arm: "left"/"right" for ee_* kinds;
+    joint: the joint of gripper_* / joint_* kinds (the robot description sets them; the model
+    config needs neither). masked: ignored by decode and by the loss.
     """
 
     name: str
-    start: int
-    stop: int
+    start: int  # first index in the action vector
+    stop: int  # one past the last index
     kind: str
     arm: str | None = None
     joint: str | None = None
     masked: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            raise LayoutError("action_layout: entry with an empty name")
+        if not (0 <= self.start < self.stop):
+            raise LayoutError(f"action_layout[{self.name}]: bad slice {self.start}:{self.stop}")
+        kind = ACTION_KINDS.get(self.kind)
+        if kind is None:
+            raise LayoutError(
+                f"action_layout[{self.name}]: kind {self.kind!r} not in {sorted(ACTION_KINDS)}")
+        if kind.width is not None and self.width != kind.width:
+            raise LayoutError(f"action_layout[{self.name}]: slice [{self.start}, {self.stop}) is "
+                              f"{self.width} wide, kind {self.kind} needs {kind.width}")
 
     @property
     def width(self) -> int:
@@ -73,10 +103,7 @@ class ActionLayout:
         if len(set(names)) != len(names):
             raise LayoutError(f"duplicate entry names in {names}")
         pos = 0
-        for e in self.entries:
-            if e.kind not in ACTION_KIND_WIDTH:
-                raise LayoutError(f"entry {e.name!r}: unknown kind {e.kind!r}, expected one of "
-                                  f"{sorted(ACTION_KIND_WIDTH)}")
+        for e in self.entries:  # each entry checked its kind and fixed width itself
             want = (e.width if e.kind == "unused" else
                     ACTION_KIND_WIDTH[e.kind] or ROTATION_WIDTH[self.rotation])
             if e.kind == "unused" and not e.masked:
@@ -87,10 +114,9 @@ class ActionLayout:
             if e.start != pos:
                 raise LayoutError(f"entry {e.name!r}: starts at {e.start}, expected {pos} "
                                   "(entries must be contiguous, in order, from 0)")
-            if e.kind.startswith("ee_") and e.arm is None:
-                raise LayoutError(f"entry {e.name!r}: kind {e.kind} needs `arm`")
-            if e.kind in ("gripper_abs", "gripper_delta", "joint_delta") and e.joint is None:
-                raise LayoutError(f"entry {e.name!r}: kind {e.kind} needs `joint`")
+            needs = ACTION_KINDS[e.kind].needs
+            if needs is not None and getattr(e, needs) is None:
+                raise LayoutError(f"entry {e.name!r}: kind {e.kind} needs `{needs}`")
             pos = e.stop
 
     @property

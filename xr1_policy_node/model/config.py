@@ -12,12 +12,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from xr1_msgs_py.topics import CAMERA_TABLE
+from xr1_policy_node.kinematics.layout import ACTION_KINDS as ACTION_KINDS  # re-exported
+from xr1_policy_node.kinematics.layout import LayoutEntry, LayoutError  # the codec's, one type
 
 CAMERAS: tuple[str, ...] = tuple(c.key for c in CAMERA_TABLE)  # the robot's views, prompt order
-ACTION_KINDS: frozenset[str] = frozenset(
-    {"ee_delta_pos", "ee_delta_rot", "gripper_abs", "gripper_delta", "base_vel", "joint_delta",
-     "joint_abs", "unused"}
-)
 INFERENCE_HEADS: frozenset[str] = frozenset({"flow", "choice"})
 DTYPES: frozenset[str] = frozenset({"float32", "bfloat16", "float16"})
 FLOW_PREDICTIONS: frozenset[str] = frozenset({"velocity", "sample"})
@@ -25,28 +23,8 @@ PREFIX_SOURCES: frozenset[str] = frozenset({"label", "executed"})
 
 
 class ConfigError(ValueError):
-    """A configuration value is missing, unknown or out of range."""
-
-
-@dataclass(frozen=True)
-class LayoutEntry:
-    """One named slice of the action vector (ARCHITECTURE.md, action layout v1)."""
-
-    name: str
-    start: int  # first index in the action vector
-    stop: int  # one past the last index
-    kind: str  # one of ACTION_KINDS
-    masked: bool = False  # masked dims are ignored by decode and by the loss
-
-    def __post_init__(self) -> None:
-        if not self.name:
-            raise ConfigError("action_layout: entry with an empty name")
-        if not (0 <= self.start < self.stop):
-            raise ConfigError(f"action_layout[{self.name}]: bad slice {self.start}:{self.stop}")
-        if self.kind not in ACTION_KINDS:
-            raise ConfigError(
-                f"action_layout[{self.name}]: kind {self.kind!r} not in {sorted(ACTION_KINDS)}"
-            )
+    """A configuration value is missing, unknown or out of range (a bad layout entry built
+    directly raises the kinematics' LayoutError; from_dict reports it as a ConfigError)."""
 
 
 # Action layout v1 of our robot (D = 19), the same table as config/robots/xr1_bimanual/robot.yaml.
@@ -323,7 +301,7 @@ class XR1Config:
     # --- (de)serialisation ----------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
-        d["action_layout"] = [dataclasses.asdict(e) for e in self.action_layout]
+        d["action_layout"] = [_entry_dict(e) for e in self.action_layout]
         d["cameras"] = list(self.cameras)
         return d
 
@@ -344,8 +322,15 @@ class XR1Config:
             if "cameras" in d:
                 d["cameras"] = tuple(d["cameras"])
             return cls(**d)
-        except (TypeError, KeyError) as e:
+        except (TypeError, KeyError, LayoutError) as e:
             raise ConfigError(f"{source}: {e}") from e
+
+
+def _entry_dict(e: LayoutEntry) -> dict[str, Any]:
+    """A layout entry as config.json holds it: arm and joint only where set (the model's own
+    layouts set neither, so checkpoints keep the keys they always had)."""
+    return {k: v for k, v in dataclasses.asdict(e).items()
+            if not (k in ("arm", "joint") and v is None)}
 
 
 def _check_keys(cls: type, d: Any, source: str) -> None:

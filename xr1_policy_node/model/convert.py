@@ -259,7 +259,8 @@ def _robot_layouts(robot_yaml: Path) -> tuple[tuple[LayoutEntry, ...], int]:
         desc = RobotDescription.load(robot_yaml)
     except DescriptionError as e:
         raise ConvertError(str(e)) from e
-    layout = tuple(LayoutEntry(e.name, e.start, e.stop, e.kind, e.masked)
+    # the model's copy of the table: arm and joint are the robot description's business
+    layout = tuple(LayoutEntry(e.name, e.start, e.stop, e.kind, masked=e.masked)
                    for e in desc.action_layout.entries)
     return layout, desc.state_layout.dim
 
