@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from .checkpoint import init_checkpoint
-from .params import count_parameters
+from .param_count import count_parameters
 from .presets import PRESETS, get_preset
 
 
