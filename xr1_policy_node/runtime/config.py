@@ -47,13 +47,13 @@ class NodeConfig:
     robot_description: str = "config/robots/xr1_bimanual/robot.yaml"
     # Control tick rate [Hz]: ruckig update + one JointTrajectory/Twist command per tick.
     control_rate_hz: float = 100.0
-    # Rate of actions inside a chunk [Hz] (step_dt = 1 / chunk_rate_hz) when the policy does
+    # Rate of actions inside a chunk [Hz] (action_dt = 1 / chunk_rate_hz) when the policy does
     # not say otherwise.
     chunk_rate_hz: float = 30.0
     # Start the next inference when fewer than this many actions of the current chunk remain.
     trigger_remaining: int = 10
     # Trained prefix budget: the most committed actions the model was trained to take as a
-    # clean prefix (XR-0: 1..6). Latency beyond budget * step_dt triggers degradation.
+    # clean prefix (XR-0: 1..6). Latency beyond budget * action_dt triggers degradation.
     # 0: no prefix is handed to the model (chunks still splice by timestamps); latency is then
     # allowed up to trigger_remaining steps, when the current chunk would run out.
     max_prefix_steps: int = 6
@@ -107,14 +107,14 @@ class NodeConfig:
     # ros2_control's update loop asks for. Needs CAP_SYS_NICE or an rtprio limit
     # (/etc/security/limits.conf); if refused the node warns and runs at normal priority.
     control_priority: int = 50
-    # SCHED_FIFO priority of the executor thread, the one that runs every callback (0: normal),
-    # below control_priority. The tick needs the GIL, and that thread holds it in each callback:
-    # at normal priority the OS preempts it mid-callback for the sim and the worker, and the
-    # tick waits (a priority inversion). Node bench, 2-core machine: p99 control period 10.9 ms
-    # with 10 and cameras_in_worker, 13.3 ms with neither. Off by default: through the node
-    # with xr1-small on that machine (10 seeds a run) inference p50 was 112 ms with neither and
-    # 140-148 ms with either or both, as the worker lost CPU to the node. Turn both on where the
-    # worker has cores of its own. Applied only with control_priority > 0.
+    # SCHED_FIFO priority of the callback thread, the one rclpy's executor runs every callback
+    # on (0: normal), below control_priority. The tick needs the GIL, and that thread holds it
+    # in each callback: at normal priority the OS preempts it mid-callback for the sim and the
+    # worker, and the tick waits (a priority inversion). Node bench, 2-core machine: p99 control
+    # period 10.9 ms with 10 and cameras_in_worker, 13.3 ms with neither. Off by default:
+    # through the node with xr1-small on that machine (10 seeds a run) inference p50 was 112 ms
+    # with neither and 140-148 ms with either or both, as the worker lost CPU to the node. Turn
+    # both on where the worker has cores of its own. Applied only with control_priority > 0.
     executor_priority: int = 0
     # Niceness added to the inference worker process (0..19). 0 by default: SCHED_FIFO already
     # lets the control thread preempt the worker, and a niced worker starves behind any other
@@ -216,8 +216,11 @@ class NodeConfig:
         return 1.0 / self.control_rate_hz
 
     @property
-    def step_dt(self) -> float:
+    def action_dt(self) -> float:
+        """Seconds between two actions of a chunk (not the model's Euler step, XR1Config.step_dt)."""
         return 1.0 / self.chunk_rate_hz
+
+    step_dt = action_dt  # the old name, until the runtime's last reader moves to action_dt
 
 
 def config_changes(cfg, items: list[str]) -> dict:
