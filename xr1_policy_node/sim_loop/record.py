@@ -51,7 +51,7 @@ EXPERT_SOURCE = "scripted_expert"
 @dataclass(frozen=True)
 class DemoOptions:
     horizon: int = 30  # H, actions per chunk
-    step_dt: float = 1.0 / 30.0  # s between actions
+    action_dt: float = 1.0 / 30.0  # s between actions (the chunk's step_dt on the wire)
     # execute every k-th published chunk; the reader assumes this value (ReaderOptions)
     exec_every: int = EXEC_EVERY
     noise_m: float = 0.005  # std of the constant EE offset added to executed chunks, m
@@ -270,11 +270,11 @@ class DemoRecorder:
             self.pub_images[key].publish(numpy_to_image(img, "rgb8", stamp=now,
                                                         frame_id=CAMERA_FRAME_IDS[key]))
             sent(CAMERA_TOPICS[key])
-        chunk = self.expert.chunk(opt.horizon, opt.step_dt)
+        chunk = self.expert.chunk(opt.horizon, opt.action_dt)
         ref = JointArrays(tuple(sim.index.joint_order), chunk.reference_q, stamp=now)
         self.pub_chunk.publish(chunk_to_msg(ActionChunkData(
             actions=chunk.actions, stamp=now, chunk_id=self._chunk_id, episode_id=episode_id,
-            step_dt=opt.step_dt, layout_version=LAYOUT_VERSION, reference=ref,
+            step_dt=opt.action_dt, layout_version=LAYOUT_VERSION, reference=ref,
             source=EXPERT_SOURCE)))
         sent(CHUNK_TOPIC)
         self.published.append((now, np.array(chunk.actions), np.array(chunk.reference_q)))
@@ -298,7 +298,7 @@ class DemoRecorder:
         cols = np.flatnonzero(sim.index.position_mask)
         names = list(sim.index.position_joints)
         q = self.ik.solve(acts, reference_q, sim.joint_positions()).positions
-        points = [TrajectoryPoint(list(q[i, cols]), (), (), (i + 1) * opt.step_dt)
+        points = [TrajectoryPoint(list(q[i, cols]), (), (), (i + 1) * opt.action_dt)
                   for i in range(acts.shape[0])]
         if sim.submit_trajectory(names, points) is None:
             raise RuntimeError(f"expert trajectory rejected: {sim.rejections.last_reason}")
