@@ -1,6 +1,6 @@
 """The ROS 2 wiring of the sim bridge: topics in and out around `SimCore`.
 
-Threads: the executor (subscriptions), the physics loop (steps the sim, publishes /clock and
+Threads: the callback thread (rclpy's executor: subscriptions), the physics loop (steps the sim, publishes /clock and
 /joint_states, posts camera snapshots) and the render thread (draws and publishes images).
 The sim is touched only under `self._lock`; images never hold it, so rendering cannot stall
 physics. All stamps are sim time.
@@ -142,7 +142,7 @@ class SimBridgeNode(Node):
             description_topic=cfg.robot_description_topic, odom_topic=cfg.odom_topic,
             cameras=cameras, width=cfg.camera_width, height=cfg.camera_height)
 
-    # --- commands in (executor thread) ---
+    # --- commands in (callback thread) ---
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         stamp = stamp_to_sec(msg.header.stamp)
         with self._lock:

@@ -1,4 +1,4 @@
-"""Executor modes (the values of xr1_msgs/PolicyStatus MODE_*) and the status snapshot."""
+"""The node's modes (the values of xr1_msgs/PolicyStatus MODE_*) and the status snapshot."""
 
 from __future__ import annotations
 
