@@ -4,9 +4,9 @@ An rclpy timer fires on the callback thread (the one rclpy's executor spins), so
 joint-state or status callback in front of it delays the tick (measured in bench/node_bench.py:
 idle p99 12.5 ms for a 10 ms timer). A real-time loop belongs in its own thread, as
 ros2_control's controller_manager does it: sleep until the next deadline (k * period from the
-start, so errors do not accumulate), tick, and skip, not burst, the ticks an overrun has missed. With use_sim_time the node keeps
-an rclpy timer instead: sim time is paced by /clock, and rcl handles its jumps (a restarted
-bridge starts its clock at 0 again).
+start, so errors do not accumulate), tick, and skip, not burst, the ticks an overrun has
+missed. With use_sim_time the node keeps an rclpy timer instead: sim time is paced by /clock,
+and rcl handles its jumps (a restarted bridge starts its clock at 0 again).
 
 On a shared machine the scheduler, not the GIL, is what delays a wake-up most: the sim and
 the inference worker keep the cores busy. So, as ros2_control does, the thread asks for
