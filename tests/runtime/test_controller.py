@@ -438,7 +438,7 @@ def test_a_bad_image_the_worker_heard_is_that_cameras_fault(rig_factory):
 def test_counters_reach_the_diagnostics_message(rig_factory):
     from builtin_interfaces.msg import Time
 
-    from xr1_policy_node.node import diagnostics_msg
+    from xr1_msgs_py.diagnostics import diagnostics_msg
 
     rig = rig_factory()
     t = rig.now()

@@ -1,5 +1,6 @@
 """Chunk: one action chunk, the same shape from the policy (or /xr1/action_chunk) to the
-smoother. The message layer converts it (xr1_msgs_py.chunk); the worker echoes its identity.
+smoother. It extends the message layer's ChunkFields (what /xr1/action_chunk carries), so
+xr1_msgs_py.chunk converts it both ways without a copy into another shape.
 """
 
 from __future__ import annotations
@@ -9,24 +10,17 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from xr1_msgs_py.chunk_fields import ChunkFields
+
 
 @dataclass(frozen=True)
-class Chunk:
-    """actions (H, D) are relative to reference_q (n,), robot joint order. After IK the joint
-    plan is filled in: positions (H, n) and base_twist (H, 3); the inference role of a split
-    pair never solves IK, so it publishes chunks without a plan."""
+class Chunk(ChunkFields):
+    """ChunkFields (actions (H, D) relative to reference_q (n,), robot joint order; stamp:
+    the observation's, node clock) and what the runtime adds. After IK the joint plan is
+    filled in: positions (H, n) and base_twist (H, 3); the inference role of a split pair
+    never solves IK, so it publishes chunks without a plan."""
 
-    chunk_id: int
-    episode_id: int
-    stamp: float  # observation stamp [s] (node clock)
-    step_dt: float  # [s]
-    actions: np.ndarray
-    reference_q: np.ndarray
-    prefix_length: int = 0
-    source: str = ""
-    inference_latency: float = math.nan  # [s] observation -> chunk, where it was computed
     image_stamp: float = math.nan  # oldest image stamp of the observation [s]
-    layout_version: str = ""
     positions: np.ndarray | None = None
     base_twist: np.ndarray | None = None
     clamps: int = 0  # safety clamps IK applied to this chunk

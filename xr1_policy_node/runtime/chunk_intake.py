@@ -25,7 +25,6 @@ class ChunkIntake:
         self.lat_obs_chunk = LatencyWindow(latency_window)  # chunk stamp -> solved here
         self.scale = 1.0  # the chunk clock runs at the inference node's pace
         self.over_budget = False  # the inference node judges its own latency
-        self.lat_pre = self.lat_inf = LatencyWindow(1)  # timed by the inference node: NaN
         self.received = 0
         self.dropped = 0  # chunks that never reached the scheduler
         self._pending: Chunk | None = None
@@ -34,6 +33,9 @@ class ChunkIntake:
     def offer(self, chunk: Chunk, episode_start: float, now: float) -> str:
         """Queue a received chunk for solving; returns why it was refused ("" if queued)."""
         self.received += 1
+        if math.isnan(chunk.image_stamp):
+            # The message carries one stamp, the observation's: end to end starts there.
+            chunk = replace(chunk, image_stamp=chunk.stamp)
         if math.isfinite(chunk.inference_latency):
             # The DDS hop: the inference node took its answer at stamp + inference_latency
             # and published it from the same tick (one clock: same machine or synchronised).

@@ -1,15 +1,15 @@
 """The controller wires the stages of one role; one ``tick(now)`` per control period, never
 blocking. Times are seconds on the node clock (sim time under use_sim_time). A chunk flows:
 
-    combined   InferenceLoop (policy + IK in the worker) -> ChunkFlow -> ChunkScheduler -> Executor
+    combined   InferenceLoop (policy + IK in the worker) -> ChunkFlow -> ChunkScheduler -> CommandStage
     inference  InferenceLoop (policy only)               -> ChunkFlow -> ChunkScheduler (timing)
-    executor   ChunkIntake (IK in the worker)            -> ChunkFlow -> ChunkScheduler -> Executor
+    executor   ChunkIntake (IK in the worker)            -> ChunkFlow -> ChunkScheduler -> CommandStage
 
 Inputs arrive through ``on_*`` (ROS callbacks in the node, or tests): images, frames and joint
 states go to the Inputs stage, instructions, e-stop and chunks are wired here; the FaultBook decides
 what holds the robot and what clears it; the Episode is the instruction being run; the
 StatusReport reads mode, faults and status from the stages. Chunks for /xr1/action_chunk
-collect until ``take_published()``, for the node to send from its executor thread.
+collect until ``take_published()``, for the node to send from its callback thread.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from __future__ import annotations
 from xr1_policy_node.runtime.chunk import Chunk
 from xr1_policy_node.runtime.chunk_flow import ChunkFlow
 from xr1_policy_node.runtime.chunk_intake import ChunkIntake
+from xr1_policy_node.runtime.command_stage import Command, CommandStage
 from xr1_policy_node.runtime.config import NodeConfig
 from xr1_policy_node.runtime.episode import Episode
-from xr1_policy_node.runtime.executor import Command, Executor
 from xr1_policy_node.runtime.faults import FaultBook
 from xr1_policy_node.runtime.inference_loop import InferenceLoop
 from xr1_policy_node.runtime.inputs import Inputs
@@ -27,20 +27,20 @@ from xr1_policy_node.runtime.instruction import InstructionError, validate_instr
 from xr1_policy_node.runtime.modes import Mode, StatusSnapshot
 from xr1_policy_node.runtime.motion import MotionStage
 from xr1_policy_node.runtime.observation import CAMERA_KEYS, FreshnessLimits, ObservationBuffer
+from xr1_policy_node.runtime.protocols import ChunkSource, WorkerHandle
 from xr1_policy_node.runtime.requests import RequestTracker
 from xr1_policy_node.runtime.scheduler import ChunkScheduler
 from xr1_policy_node.runtime.stats import LatencyTrace
 from xr1_policy_node.runtime.status_report import StatusReport
-from xr1_policy_node.runtime.supervisor import WorkerSupervisor
 from xr1_policy_node.runtime.tick_clock import TickClock
 
 
 class Controller:
-    def __init__(self, cfg: NodeConfig, motion: MotionStage, supervisor: WorkerSupervisor,
+    def __init__(self, cfg: NodeConfig, motion: MotionStage, supervisor: WorkerHandle,
                  layout_version: str = "1") -> None:
         self.cfg = cfg
         self.motion = motion
-        self.worker = supervisor
+        self.supervisor = supervisor
         self.drives = cfg.role != "inference"  # the inference role commands nothing
         limits = FreshnessLimits(cfg.camera_staleness_s, cfg.joint_state_staleness_s,
                                  cfg.camera_state_tolerance_s)
@@ -55,16 +55,17 @@ class Controller:
             self.intake = ChunkIntake(self.requests, layout_version, motion.action_dim,
                                       cfg.latency_window)
         else:
-            self.loop = InferenceLoop(cfg, self.requests, solve_ik=self.drives)
-        self.source = self.loop or self.intake  # where chunks come from
+            self.loop = InferenceLoop(cfg, self.requests, solve_ik=self.drives,
+                                      layout_version=layout_version)
+        self.source: ChunkSource = self.loop or self.intake  # where chunks come from
         self.episode = Episode(always_active=cfg.role == "executor")
         self.estop = False
         self.clock = TickClock(cfg.control_dt, cfg.latency_window)
         self.trace = LatencyTrace(cfg.latency_window)  # where the end-to-end latency goes
-        self.executor = Executor(cfg, motion, self.scheduler, self.trace)
+        self.command_stage = CommandStage(cfg, motion, self.scheduler, self.trace)
         self.report = StatusReport(self.buffer, self.book, self.scheduler, self.source,
-                                   self.executor, motion, supervisor, self.trace, self.clock)
-        self.flow = ChunkFlow(self.scheduler, self.executor, motion, self.book, self.trace,
+                                   self.command_stage, motion, supervisor, self.trace, self.clock)
+        self.flow = ChunkFlow(self.scheduler, self.command_stage, motion, self.book, self.trace,
                               drives=self.drives, publishes=self.loop is not None)
         inputs = Inputs(self.buffer, self.book, cfg.time_base)  # no controller state involved
         self.on_image, self.on_frames = inputs.on_image, inputs.on_frames
@@ -87,7 +88,7 @@ class Controller:
         self.episode.begin(text, now)
         # A sim reset (or a robot moved between episodes) moves the robot without a gap in
         # joint_states: check where it is on the first state that arrives from now on.
-        self.executor.resync_after(now)
+        self.command_stage.resync_after(now)
         return f"episode {self.episode.id}: {text!r}"
 
     def on_estop(self, engaged: bool, now: float) -> Command | None:
@@ -99,9 +100,9 @@ class Controller:
         self.estop = True
         self.flow.drop()
         self.requests.abandon()
-        if not self.drives or not self.executor.seeded:
+        if not self.drives or not self.command_stage.seeded:
             return None  # the next tick holds where the robot is measured to be
-        return self.executor.stop_now(now, first)
+        return self.command_stage.stop_now(now, first)
 
     def on_chunk(self, chunk: Chunk, now: float) -> None:
         """Executor role: a chunk from /xr1/action_chunk (solved by the worker, then spliced)."""
@@ -117,7 +118,7 @@ class Controller:
     def apply_config(self, cfg: NodeConfig) -> None:
         """Live parameters (dry_run, degrade_policy, trigger_remaining, max_prefix_steps,
         min_chunk_clock_scale), between two ticks; the stages read them from here on."""
-        self.cfg = self.executor.cfg = cfg
+        self.cfg = self.command_stage.cfg = cfg
         if self.loop is not None:
             self.loop.cfg = cfg
 
@@ -132,9 +133,9 @@ class Controller:
         if jumped_from is not None:
             self._time_jump(jumped_from, now)
         self.scheduler.tick(now)
-        self._take(self.worker.poll(), now)
-        self.on_frames(self.worker.take_camera_events(), now)
-        self.book.follow_worker(self.worker.fault, self.worker.detail)
+        self._take(self.supervisor.poll(), now)
+        self.on_frames(self.supervisor.take_camera_events(), now)
+        self.book.follow_worker(self.supervisor.fault, self.supervisor.detail)
         if self.requests.in_flight is None:
             self.scheduler.unfreeze()  # the clock waits only for a request in flight
         if not self.drives:  # the inference role: chunk timing and requests only
@@ -144,24 +145,24 @@ class Controller:
             elif mode in (Mode.WAITING, Mode.RUNNING, Mode.DEGRADED):
                 self._trigger(now)
             return None
-        if self.executor.follow_state(self.buffer, now):
+        if self.command_stage.follow_state(self.buffer, now):
             self.flow.drop()  # re-seeded: the robot is not where the chunk assumed
-        if not self.executor.seeded:
+        if not self.command_stage.seeded:
             return None
         mode = self.mode(now)
         if mode == Mode.ESTOP:
-            return self.executor.estop_hold(now)
+            return self.command_stage.estop_hold(now)
         if mode in (Mode.HOLDING, Mode.IDLE) or self.episode.stopping:
             if mode != Mode.HOLDING or self.book.holding:
                 self.flow.drop()
             # Held for stale inputs only: the chunk stays; on recovery it resumes at the
             # action its timestamps say is due (the ones that passed are skipped).
-            cmd = self.executor.hold(now, steps)
-            if self.episode.stopping and self.executor.at_rest():
+            cmd = self.command_stage.hold(now, steps)
+            if self.episode.stopping and self.command_stage.at_rest():
                 self.episode.came_to_rest()
             return cmd
         self._trigger(now)
-        return self.executor.run(now, steps)
+        return self.command_stage.run(now, steps)
 
     # ------------------------------------------------------------------ chunks
     def _trigger(self, now: float) -> None:
@@ -181,7 +182,7 @@ class Controller:
         self.requests.abandon()
         self.source.forget()
         self.episode.time_jumped(now)
-        self.executor.void()  # nothing is commanded until a state of the new time line
+        self.command_stage.void()  # nothing is commanded until a state of the new time line
 
     # ------------------------------------------------------------------ mode & status
     def mode(self, now: float) -> Mode:

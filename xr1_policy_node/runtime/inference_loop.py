@@ -35,8 +35,10 @@ class Taken(NamedTuple):
 
 
 class InferenceLoop:
-    def __init__(self, cfg: NodeConfig, requests: RequestTracker, solve_ik: bool) -> None:
+    def __init__(self, cfg: NodeConfig, requests: RequestTracker, solve_ik: bool,
+                 layout_version: str = "1") -> None:
         self.cfg = cfg
+        self.layout_version = layout_version  # of the robot's action layout: chunks carry it
         self.requests = requests
         self.solve_ik = solve_ik  # the inference role leaves IK to its executor
         w = cfg.latency_window
@@ -51,7 +53,7 @@ class InferenceLoop:
 
     def prefix_budget(self) -> int:
         """The config's prefix budget, capped by what the checkpoint was trained with."""
-        trained = self.requests.worker.policy_info().get("max_prefix")
+        trained = self.requests.supervisor.policy_info().get("max_prefix")
         return min(self.cfg.max_prefix_steps, trained or self.cfg.max_prefix_steps)
 
     def due(self, scheduler: ChunkScheduler) -> bool:
@@ -113,9 +115,10 @@ class InferenceLoop:
         self._update_degradation()
         self._seq += 1
         chunk = Chunk(chunk_id=self._seq, episode_id=done.episode_id, stamp=res.stamp,
-                      step_dt=self.cfg.step_dt, actions=res.actions, reference_q=res.reference_q,
-                      prefix_length=res.prefix_length, source=self.requests.worker.source,
-                      inference_latency=latency, image_stamp=done.image_stamp,
+                      step_dt=self.cfg.action_dt, actions=res.actions, reference_q=res.reference_q,
+                      prefix_length=res.prefix_length, source=self.requests.supervisor.source,
+                      inference_latency=latency, layout_version=self.layout_version,
+                      image_stamp=done.image_stamp,
                       trace=request_trace(done, res, now), taken_at=now)
         if res.positions is not None:
             chunk = chunk.with_plan(res.positions, res.base_twist, res.clamps)
@@ -137,7 +140,7 @@ class InferenceLoop:
     def _plan_first(self) -> int:
         """Steps of the plan to solve before answering: those due by the time the answer is
         expected, plus plan_ahead_steps; 0 (all) without an estimate or without IK."""
-        steps = self._latency_steps(self.cfg.step_dt)
+        steps = self._latency_steps(self.cfg.action_dt)
         if not self.solve_ik or self.cfg.plan_ahead_steps == 0 or steps is None:
             return 0
         return steps + self.cfg.plan_ahead_steps
@@ -152,7 +155,7 @@ class InferenceLoop:
     def _update_degradation(self) -> None:
         est = self.lat_obs_chunk.recent_max(3)
         # Without a prefix the new chunk is due before the current one runs out.
-        budget = (self.prefix_budget() or self.cfg.trigger_remaining) * self.cfg.step_dt
+        budget = (self.prefix_budget() or self.cfg.trigger_remaining) * self.cfg.action_dt
         self.over_budget = math.isfinite(est) and est > budget
         if self.over_budget and self.cfg.degrade_policy == "slow":
             self.scale = max(self.cfg.min_chunk_clock_scale, budget / est)

@@ -2,29 +2,35 @@
 
 from __future__ import annotations
 
+from xr1_policy_node.runtime.command_stage import CommandStage
 from xr1_policy_node.runtime.config import NodeConfig
 from xr1_policy_node.runtime.episode import Episode
-from xr1_policy_node.runtime.executor import Executor
 from xr1_policy_node.runtime.faults import FaultBook
+from xr1_policy_node.runtime.inference_loop import InferenceLoop
 from xr1_policy_node.runtime.modes import Mode, StatusSnapshot
 from xr1_policy_node.runtime.motion import MotionStage
 from xr1_policy_node.runtime.observation import ObservationBuffer
+from xr1_policy_node.runtime.protocols import ChunkSource, WorkerHandle
 from xr1_policy_node.runtime.scheduler import ChunkScheduler
-from xr1_policy_node.runtime.stats import LatencyTrace
-from xr1_policy_node.runtime.supervisor import WorkerSupervisor
+from xr1_policy_node.runtime.stats import LatencyTrace, LatencyWindow
 from xr1_policy_node.runtime.tick_clock import TickClock
+
+_UNTIMED = LatencyWindow(1)  # no samples: its percentiles are NaN
 
 
 class StatusReport:
-    """``source`` is where chunks come from: the InferenceLoop, or the executor role's
-    ChunkIntake. Both count what they received and dropped, time observation -> chunk and
-    the model (NaN in the intake), and say how the chunk clock runs (scale, over_budget)."""
+    """``source`` is where chunks come from (a ChunkSource): the InferenceLoop, or the
+    executor role's ChunkIntake. Both count what they received and dropped, time observation
+    -> chunk and say how the chunk clock runs (scale, over_budget); only the InferenceLoop
+    times the model (preprocess, inference: NaN in the status of the executor role, whose
+    inference node reports them)."""
 
     def __init__(self, buffer: ObservationBuffer, book: FaultBook, scheduler: ChunkScheduler,
-                 source, executor: Executor, motion: MotionStage, worker: WorkerSupervisor,
+                 source: ChunkSource, command_stage: CommandStage, motion: MotionStage,
+                 supervisor: WorkerHandle,
                  trace: LatencyTrace, clock: TickClock) -> None:
         self.buffer, self.book, self.scheduler, self.source = buffer, book, scheduler, source
-        self.executor, self.motion, self.worker = executor, motion, worker
+        self.command_stage, self.motion, self.supervisor = command_stage, motion, supervisor
         self.trace, self.clock = trace, clock
 
     def hold_faults(self, now: float) -> list[str]:
@@ -58,8 +64,9 @@ class StatusReport:
     def snapshot(self, now: float, cfg: NodeConfig, episode: Episode, estop: bool) -> StatusSnapshot:
         s, src, period = self.scheduler, self.source, self.clock.period
         ch = s.chunk
-        pre, inf = src.lat_pre, src.lat_inf
-        e2e = self.executor.lat_e2e
+        pre, inf = ((src.lat_pre, src.lat_inf) if isinstance(src, InferenceLoop)
+                    else (_UNTIMED, _UNTIMED))
+        e2e = self.command_stage.lat_e2e
         return StatusSnapshot(
             stamp=now, mode=self.mode(now, estop, episode.active),
             instruction=episode.instruction, episode_id=episode.id, dry_run=cfg.dry_run,
@@ -67,7 +74,7 @@ class StatusReport:
             chunk_step=max(0, s.index()) if ch else 0,
             chunks_received=src.received, chunks_dropped=s.chunks_dropped + src.dropped,
             actions_dropped=s.actions_dropped,
-            commands_published=self.executor.commands_published,
+            commands_published=self.command_stage.commands_published,
             clamps_total=self.motion.clamps_total,
             preprocess_latency_p50=pre.percentile(50), preprocess_latency_p99=pre.percentile(99),
             inference_latency_p50=inf.percentile(50), inference_latency_p99=inf.percentile(99),
@@ -77,7 +84,7 @@ class StatusReport:
             control_period_max=period.percentile(100),
             obs_to_chunk_p50=src.lat_obs_chunk.percentile(50),
             obs_to_chunk_p99=src.lat_obs_chunk.percentile(99),
-            worker_state=self.worker.state, worker_restarts=self.worker.restarts,
+            worker_state=self.supervisor.state, worker_restarts=self.supervisor.restarts,
             fault_details=self.book.details(), latency_stages=self.trace.percentiles(),
             counters={**self.motion.counters(),
                       **{f"rejected.{k}": v for k, v in self.buffer.rejected_by_code.items()}})

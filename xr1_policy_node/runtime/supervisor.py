@@ -6,13 +6,14 @@ import time
 from collections.abc import Callable
 
 from xr1_policy_node.runtime.jobs import JobResult
+from xr1_policy_node.runtime.protocols import Worker
 from xr1_policy_node.runtime.worker import DEAD, FAILED, READY
 
 
 class WorkerSupervisor:
     """Wraps a worker factory; ``poll`` never blocks and reports faults as codes."""
 
-    def __init__(self, factory: Callable[[], object], inference_timeout_s: float,
+    def __init__(self, factory: Callable[[], Worker], inference_timeout_s: float,
                  start_timeout_s: float, restart_backoff_s: float = 1.0) -> None:
         self._factory = factory
         self._timeout = inference_timeout_s
@@ -23,7 +24,7 @@ class WorkerSupervisor:
         self.fault = ""  # "", "worker_dead", "inference_timeout", "checkpoint_load_failed", ...
         self.detail = ""
         self._dead_since: float | None = None
-        self.worker = factory()
+        self.worker: Worker | None = factory()
         self._started = time.monotonic()
 
     @property
