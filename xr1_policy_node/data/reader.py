@@ -32,6 +32,7 @@ from xr1_policy_node.recording.demo_format import (
 )
 
 from .committed import executing_continuations
+from .episode import BadRecording, Episode, check_gaps
 
 DEFAULT_ROBOT = Path(__file__).resolve().parents[2] / "config/robots/xr1_bimanual/robot.yaml"
 REQUIRED_TOPICS = (*CAMERA_TOPICS.values(), INSTRUCTION_TOPIC, CHUNK_TOPIC)
@@ -39,10 +40,6 @@ REQUIRED_TOPICS = (*CAMERA_TOPICS.values(), INSTRUCTION_TOPIC, CHUNK_TOPIC)
 
 class DatasetError(ValueError):
     """No usable demonstration, or a dataset that does not fit the model."""
-
-
-class BadRecording(ValueError):  # noqa: N818 - a reason, raised per recording and counted
-    """One recording cannot be used; the message is the reason."""
 
 
 @dataclass(frozen=True)
@@ -53,27 +50,10 @@ class ReaderOptions:
     frame_stride: int = 1  # use every k-th chunk
     exec_every: int = EXEC_EVERY  # the recorder executed every k-th chunk (DemoOptions)
     min_samples: int = 5  # fewer usable samples than this skips the bag
-
-
-@dataclass
-class Episode:
-    """The usable samples of one recording (arrays share the sample axis N)."""
-
-    path: Path
-    instruction: str
-    images: dict[str, np.ndarray]  # cam -> (N, h, w, 3) uint8
-    states: np.ndarray  # (N, S) float32
-    actions: np.ndarray  # (N, H, D) float32
-    action_mask: np.ndarray  # (D,) bool, False where the layout masks a dimension
-    stamps: np.ndarray  # (N,) s
-    reference_q: np.ndarray  # (N, n) joint positions (joint_order)
-    # (N, H, D) the chunk the robot was executing at each sample's frame, relative to its state
-    # (data/committed.py); NaN rows where none was (None: not known)
-    committed: np.ndarray | None = None
-    unmatched: int = 0  # chunks dropped for lack of a camera frame near their stamp
-
-    def __len__(self) -> int:
-        return int(self.states.shape[0])
+    # a topic map (data/topic_map.py): read any ROS 2 bag through it, labels derived from the
+    # recorded motion (data/mapped_reader.py), no chunk topic needed; "": xr1's demo bags
+    topic_map: str = ""
+    horizon: int = 30  # H of the derived labels (the model's chunk_size)
 
 
 @dataclass
@@ -96,15 +76,6 @@ def _deserialize(data: bytes, type_name: str):
     from xr1_policy_node.recording.record_cli import _msg_class
 
     return deserialize_message(data, _msg_class(type_name))
-
-
-def _check_gaps(name: str, stamps: np.ndarray, max_gap: float) -> None:
-    if stamps.size >= 2:
-        gaps = np.diff(np.sort(stamps))
-        if gaps.max() > max_gap:
-            i = int(np.argmax(gaps))
-            raise BadRecording(f"gap: {gaps[i]:.2f} s without {name} at t={np.sort(stamps)[i]:.2f} s "
-                               f"(max {max_gap} s)")
 
 
 def read_episode(path: Path | str, desc: RobotDescription, codec: ActionCodec,
@@ -145,7 +116,7 @@ def read_episode(path: Path | str, desc: RobotDescription, codec: ActionCodec,
             stamps.append(stamp_to_sec(msg.header.stamp))
             msgs.append(msg)
         stamps_a = np.asarray(stamps)
-        _check_gaps(topic, stamps_a, opt.max_gap_s)
+        check_gaps(topic, stamps_a, opt.max_gap_s)
         frames[cam] = (stamps_a, msgs)
 
     chunks = []
@@ -160,7 +131,7 @@ def read_episode(path: Path | str, desc: RobotDescription, codec: ActionCodec,
                 f"mismatched action layout: chunk has layout {c.layout_version!r} with D="
                 f"{c.action_dim}, the robot's is {layout.version!r} with D={dim}")
         chunks.append(c)
-    _check_gaps(CHUNK_TOPIC, np.array([c.stamp for c in chunks]), opt.max_gap_s)
+    check_gaps(CHUNK_TOPIC, np.array([c.stamp for c in chunks]), opt.max_gap_s)
     horizons = {c.horizon for c in chunks}
     if len(horizons) != 1:
         raise BadRecording(f"mismatched action layout: chunks of different horizons {sorted(horizons)}")
@@ -214,7 +185,7 @@ def read_episode(path: Path | str, desc: RobotDescription, codec: ActionCodec,
             mask[e.slice] = False
     return Episode(path, before[-1], images, np.asarray(states, np.float32),
                    np.stack(actions), mask, np.asarray(stamps), np.asarray(refs),
-                   np.stack(committed), unmatched)
+                   np.stack(committed), unmatched, float(chunks[0].step_dt))
 
 
 def _reference_q(ref, joint_order: tuple[str, ...]) -> np.ndarray:
@@ -226,16 +197,20 @@ def _reference_q(ref, joint_order: tuple[str, ...]) -> np.ndarray:
     return np.asarray(ref.position, dtype=np.float64)[[index[j] for j in joint_order]]
 
 
+def _is_bag(d: Path) -> bool:
+    return any(d.glob("*.mcap")) or any(d.glob("*.db3"))
+
+
 def find_bags(paths: list[str | Path]) -> list[Path]:
-    """Bag directories under `paths` (a bag = a directory holding an .mcap file)."""
+    """Bag directories under `paths` (a bag = a directory holding an .mcap or sqlite3 .db3 file)."""
     found: list[Path] = []
     for p in map(Path, paths):
         if not p.exists():
             raise DatasetError(f"{p}: no such file or directory")
-        if p.is_file() or any(p.glob("*.mcap")):
+        if p.is_file() or _is_bag(p):
             found.append(p)
         else:
-            found += sorted(d for d in p.iterdir() if d.is_dir() and any(d.glob("*.mcap")))
+            found += sorted(d for d in p.iterdir() if d.is_dir() and _is_bag(d))
     return found
 
 
@@ -248,10 +223,20 @@ def iter_episodes(paths: list[str | Path], robot_yaml: str | Path = DEFAULT_ROBO
     codec = ActionCodec(desc)
     bags = find_bags(paths)
     if not bags:
-        raise DatasetError(f"no recordings (directories with an .mcap file) under {paths}")
+        raise DatasetError(f"no recordings (directories with an .mcap or .db3 file) under {paths}")
+    read = lambda bag: read_episode(bag, desc, codec, opt)  # noqa: E731
+    if opt is not None and opt.topic_map:
+        from .mapped_reader import read_mapped_episode
+        from .topic_map import TopicMap, TopicMapError
+
+        try:
+            tmap = TopicMap.load(opt.topic_map)
+        except TopicMapError as e:
+            raise DatasetError(str(e)) from e
+        read = lambda bag: read_mapped_episode(bag, desc, codec, tmap, opt.horizon)  # noqa: E731
     for bag in tqdm(bags, desc="reading demos", unit="bag", disable=not progress):
         try:
-            yield bag, read_episode(bag, desc, codec, opt), ""
+            yield bag, read(bag), ""
         except BadRecording as e:
             yield bag, None, str(e)
 

@@ -63,6 +63,8 @@ def load_data(args: argparse.Namespace, cfg):
            "include_failed": args.include_failed}
     if args.min_samples != ReaderOptions.min_samples:  # (caches built before the flag stay valid)
         key["min_samples"] = args.min_samples
+    if args.topic_map:
+        key["topic_map"] = Path(args.topic_map).read_text()
     if cache is not None and (cache / "index.json").is_file():
         try:
             arrays, meta = load_cache(cache)
@@ -77,7 +79,8 @@ def load_data(args: argparse.Namespace, cfg):
         shutil.rmtree(cache)
     t0 = time.monotonic()
     reader = ReaderOptions(frame_stride=args.frame_stride, require_success=not args.include_failed,
-                           min_samples=args.min_samples)
+                           min_samples=args.min_samples, topic_map=args.topic_map or "",
+                           horizon=cfg.chunk_size)
     arrays, skipped = arrays_from_bags(args.data, cfg, reader, progress=True)
     print(f"[train] {len(arrays.instructions)} recordings used ({len(arrays)} samples), "
           f"{len(skipped)} skipped, in {time.monotonic() - t0:.0f} s", flush=True)
@@ -119,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--keep-every", type=int, default=0, help="keep a policy snapshot every n steps")
     p.add_argument("--val-episodes", type=int, default=4, help="held-out episodes for validation")
     p.add_argument("--frame-stride", type=int, default=1, help="use every k-th chunk of a bag")
+    p.add_argument("--topic-map", default="",
+                   help="read any ROS 2 bag through this topic map (config/topic_maps/), labels "
+                        "derived from the recorded motion: no /xr1/action_chunk needed")
     p.add_argument("--early-frames", type=int, default=0,
                    help="oversample the first N samples of each episode (where the cube is chosen)")
     p.add_argument("--early-weight", type=float, default=1.0, help="their draw weight (others 1)")
