@@ -189,7 +189,7 @@ def test_train_takes_a_bag_without_chunks_through_a_topic_map(tiny_demo, tmp_pat
     from xr1_policy_node.train.preset import init_small_checkpoint
 
     bag, _, spec = tiny_demo
-    plain = _strip_chunks(bag, tmp_path / "bags" / "teleop_000")
+    _strip_chunks(bag, tmp_path / "bags" / "teleop_000")
     map_file = tmp_path / "map.yaml"
     map_file.write_text(SIM_MAP.read_text().replace("base_twist: /odom", 'base_twist: ""'))
     init = init_small_checkpoint(tmp_path / "init", seed=1, instructions=[spec.instruction])
