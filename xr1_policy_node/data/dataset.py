@@ -38,6 +38,9 @@ class SampleArrays:
     # (N, H, D) float32: the chunk being executed at each sample's frame, relative to its state
     # (data/committed.py); NaN rows where none was
     committed: np.ndarray | None = None
+    # actions per second of the recorded chunks (1 / their step_dt; 0: unknown or mixed):
+    # the trainer writes it into the checkpoint's config (XR1Config.action_rate_hz)
+    action_rate_hz: float = 0.0
 
     def __len__(self) -> int:
         return int(self.states.shape[0])
@@ -95,6 +98,7 @@ class _Builder:
         self.states, self.actions, self.episode, self.masks, self.committed = [], [], [], [], []
         self.instructions: list[str] = []
         self.sources: list[str] = []
+        self.rates: set[float] = set()
 
     @property
     def count(self) -> int:
@@ -118,6 +122,8 @@ class _Builder:
         self.masks.append(e.action_mask)
         self.instructions.append(e.instruction)
         self.sources.append(str(e.path))
+        if e.step_dt > 0:
+            self.rates.add(round(1.0 / e.step_dt, 6))
 
     def finish(self) -> SampleArrays:
         images = {}
@@ -133,7 +139,8 @@ class _Builder:
             action_mask=np.logical_and.reduce(self.masks),
             episode=np.concatenate(self.episode),
             instructions=self.instructions, sources=self.sources,
-            committed=np.concatenate(self.committed))
+            committed=np.concatenate(self.committed),
+            action_rate_hz=self.rates.pop() if len(self.rates) == 1 else 0.0)
 
 
 def save_cache(arrays: SampleArrays, out: Path | str, meta: dict | None = None) -> Path:
@@ -149,7 +156,8 @@ def save_cache(arrays: SampleArrays, out: Path | str, meta: dict | None = None) 
     np.save(out / "committed.npy", committed)
     (out / "index.json").write_text(json.dumps({
         "version": CACHE_VERSION, "cameras": list(arrays.images), "instructions": arrays.instructions,
-        "sources": arrays.sources, "meta": meta or {}}, indent=1))
+        "sources": arrays.sources, "action_rate_hz": arrays.action_rate_hz,
+        "meta": meta or {}}, indent=1))
     return out
 
 
@@ -163,7 +171,8 @@ def load_cache(path: Path | str) -> tuple[SampleArrays, dict]:
         states=np.load(path / "states.npy"), actions=np.load(path / "actions.npy"),
         action_mask=np.load(path / "action_mask.npy"), episode=np.load(path / "episode.npy"),
         instructions=list(index["instructions"]), sources=list(index["sources"]),
-        committed=np.load(path / "committed.npy", mmap_mode="r"))
+        committed=np.load(path / "committed.npy", mmap_mode="r"),
+        action_rate_hz=float(index.get("action_rate_hz", 0.0)))  # older caches: unknown
     return arrays, index.get("meta", {})
 
 

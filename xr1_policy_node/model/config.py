@@ -104,6 +104,10 @@ class XR1Config:
     # one deterministic chunk per observation (a small model's samples scatter by centimetres)
     noise_scale: float = 1.0
     max_prefix: int = 6  # longest committed-action prefix (trained 1..max_prefix)
+    # actions per second of the chunks it was trained on (the data's rate: the sim records at
+    # the node's chunk_rate_hz); 0 = unknown (checkpoints made before it was recorded, and the
+    # converted release ones); the node warns when its chunk_rate_hz differs from a known rate
+    action_rate_hz: float = 0.0
     position_gap: int = 10  # extra M-RoPE positions between the clean prefix and the rest
     prefix_hide_prob: float = 0.5  # training: each prefix action but the last 2 is hidden
     # from the later tokens with this probability (the release's prefix dropout)
@@ -173,6 +177,8 @@ class XR1Config:
             )
         if self.inference_head not in INFERENCE_HEADS:
             raise ConfigError(f"inference_head {self.inference_head!r} not in {sorted(INFERENCE_HEADS)}")
+        if not (math.isfinite(self.action_rate_hz) and self.action_rate_hz >= 0):
+            raise ConfigError(f"action_rate_hz must be >= 0 (0: unknown), got {self.action_rate_hz}")
         if self.prompt_length < 0:
             raise ConfigError(f"prompt_length must be >= 0, got {self.prompt_length}")
         if self.loss not in ("paper", "release"):

@@ -118,7 +118,7 @@ class JobRunner:
         self._rest = None  # (request, plan, first_row, clamps so far): steps still to solve
         self.source = "solver"
         # What the controller needs to know about the policy (horizon, trained prefix budget).
-        self.info: dict[str, int] = {}
+        self.info: dict[str, float] = {}
         if spec.solve_only:
             return
         # Imported here (at start-up, torch comes with it), not on the first inference.
@@ -152,7 +152,9 @@ class JobRunner:
             if pc.state_dim != state_dim:
                 raise ValueError(f"checkpoint state_dim {pc.state_dim} != robot state layout "
                                  f"dim {state_dim} ({self.desc.yaml_path})")
-            self.info = {"horizon": int(pc.chunk_size), "max_prefix": int(pc.max_prefix)}
+            # action_rate_hz: the rate its chunks were trained at (0: unknown; node_base checks it)
+            self.info = {"horizon": int(pc.chunk_size), "max_prefix": int(pc.max_prefix),
+                         "action_rate_hz": float(pc.action_rate_hz)}
 
     def infer(self, req: InferRequest) -> JobResult:
         assert self._policy is not None, "infer on a solve-only worker"

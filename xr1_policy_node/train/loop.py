@@ -110,6 +110,8 @@ class FineTuner:
         if self.train_idx.size == 0:
             raise ValueError("no training samples")
         model, _, tokenizer = load_checkpoint(init_ckpt)
+        if data.action_rate_hz > 0:  # the checkpoints it saves record the data's action rate
+            model.cfg = model.cfg.replace(action_rate_hz=float(data.action_rate_hz))
         if opt.freeze_embeddings:
             model.model.language_model.embed_tokens.weight.requires_grad_(False)
         self.tokenizer = tokenizer
