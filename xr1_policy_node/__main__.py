@@ -47,7 +47,7 @@ def main(args: list[str] | None = None) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from xr1_policy_node.runtime.sched import request_fifo
+    from xr1_policy_node.runtime.rt_priority import request_fifo
 
     argv = sys.argv[1:] if args is None else args
     ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
@@ -81,11 +81,11 @@ def main(args: list[str] | None = None) -> int:
         if node.cfg.autostart:  # configure + activate now; else wait for a lifecycle manager
             node.trigger_configure()
             node.trigger_activate()
-        # This thread runs every callback; at normal priority the OS preempts it while it
+        # This thread runs every callback (the callback thread); at normal priority the OS preempts it while it
         # holds the GIL, and the control tick waits for it (NodeConfig.executor_priority).
         priority = node.cfg.executor_priority if node.cfg.control_priority > 0 else 0
         if refused := request_fifo(priority):
-            node.get_logger().warning(f"executor thread at normal priority: {refused}")
+            node.get_logger().warning(f"callback thread at normal priority: {refused}")
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -93,7 +93,7 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             ctl = getattr(node, "ctl", None)  # the fleet role commands nothing
-            published = ctl.executor.commands_published if ctl is not None else 0
+            published = ctl.command_stage.commands_published if ctl is not None else 0
             node.hold_and_close()
             node.get_logger().info(f"shut down: robot left holding; commands_published="
                                    f"{published}")

@@ -70,7 +70,7 @@ def test_bad_inputs_estop_and_bridge_restart(procs, probe, tiny_checkpoint):
     latency = first[0] - t_stop
     print(f"e-stop: first hold command {1e3 * latency:.1f} ms after publication")
     moving_before_hold = [c for c in probe.commands_since(t_stop) if c[0] < first[0]]
-    # At most the ticks in flight while the e-stop callback waited for the executor thread
+    # At most the ticks in flight while the e-stop callback waited for the callback thread
     # (a few on a loaded machine; the hold itself is published from the callback).
     assert len(moving_before_hold) <= 5
     time.sleep(1.5)

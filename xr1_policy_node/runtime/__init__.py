@@ -7,7 +7,8 @@
 - scheduler.py: chunk clock, timestamp alignment of arriving chunks, splicing, prefix freeze.
 - motion.py: ruckig smoothing (kinematics.Smoother / BaseSmoother) + kinematics.SafetyGuard.
 - controller.py: one non-blocking tick per control period; it only wires the stages of a role
-  (inference_loop / chunk_intake -> chunk_flow -> scheduler -> executor, with episode, faults,
-  tick_clock, status_report; docs/ARCHITECTURE.md has the table).
+  (inference_loop / chunk_intake -> chunk_flow -> scheduler -> command_stage, with episode,
+  faults, tick_clock, status_report; docs/ARCHITECTURE.md has the table; its Glossary the words).
+- rt_priority.py: SCHED_FIFO for the control and callback threads, normal for inference.
 - scripted_policy.py: scripted stand-in policies for tests and benchmarks.
 """

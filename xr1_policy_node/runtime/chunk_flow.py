@@ -9,7 +9,7 @@ combined and inference roles are kept for /xr1/action_chunk.
 from __future__ import annotations
 
 from xr1_policy_node.runtime.chunk import Chunk
-from xr1_policy_node.runtime.executor import Executor
+from xr1_policy_node.runtime.command_stage import CommandStage
 from xr1_policy_node.runtime.faults import MODEL_FAULTS, FaultBook
 from xr1_policy_node.runtime.inference_loop import Taken
 from xr1_policy_node.runtime.motion import MotionStage
@@ -18,11 +18,11 @@ from xr1_policy_node.runtime.stats import LatencyTrace
 
 
 class ChunkFlow:
-    def __init__(self, scheduler: ChunkScheduler, executor: Executor, motion: MotionStage,
-                 book: FaultBook, trace: LatencyTrace, drives: bool, publishes: bool) -> None:
-        self.scheduler, self.executor, self.motion = scheduler, executor, motion
+    def __init__(self, scheduler: ChunkScheduler, command_stage: CommandStage,
+                 motion: MotionStage, book: FaultBook, trace: LatencyTrace, drives: bool, publishes: bool) -> None:
+        self.scheduler, self.command_stage, self.motion = scheduler, command_stage, motion
         self.book, self.trace = book, trace
-        self.drives = drives  # the executor follows accepted chunks
+        self.drives = drives  # the command stage follows accepted chunks
         self.publishes = publishes  # accepted chunks go out on /xr1/action_chunk
         self.published: list[Chunk] = []
         self._waiting_for_rest: Chunk | None = None  # taken, its plan short of the due step
@@ -61,7 +61,7 @@ class ChunkFlow:
     def drop(self) -> None:
         """The running chunk and any chunk waiting for its plan are void."""
         self.scheduler.drop()
-        self.executor.forget_chunk()
+        self.command_stage.forget_chunk()
         self._waiting_for_rest = None
 
     def take_published(self) -> list[Chunk]:
@@ -84,6 +84,6 @@ class ChunkFlow:
             for stage, seconds in chunk.trace.items():
                 self.trace.add(stage, seconds)
             if self.drives:
-                self.executor.accepted(chunk)
+                self.command_stage.accepted(chunk)
             if self.publishes:
                 self.published.append(chunk)

@@ -220,8 +220,6 @@ class NodeConfig:
         """Seconds between two actions of a chunk (not the model's Euler step, XR1Config.step_dt)."""
         return 1.0 / self.chunk_rate_hz
 
-    step_dt = action_dt  # the old name, until the runtime's last reader moves to action_dt
-
 
 def config_changes(cfg, items: list[str]) -> dict:
     """`--set KEY=VALUE` items -> {field: value} for dataclasses.replace(cfg, ...): YAML values

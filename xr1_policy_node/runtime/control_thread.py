@@ -22,7 +22,7 @@ import threading
 import time
 from collections.abc import Callable
 
-from xr1_policy_node.runtime.sched import request_fifo
+from xr1_policy_node.runtime.rt_priority import request_fifo
 from xr1_policy_node.runtime.stats import LatencyWindow
 
 # A thread that wakes for its deadline waits for the GIL until the running thread yields it:

@@ -21,10 +21,10 @@ class InFlight(NamedTuple):
 
 
 class RequestTracker:
-    def __init__(self, worker) -> None:
-        self.worker = worker  # a WorkerSupervisor
+    def __init__(self, supervisor) -> None:
+        self.supervisor = supervisor  # a WorkerHandle (WorkerSupervisor, or a BatchPort)
         self._next_id = 1
-        self._generation = worker.generation
+        self._generation = supervisor.generation
         self.in_flight: InFlight | None = None
         self.completing: InFlight | None = None  # answered with part of its plan; rest due
 
@@ -34,11 +34,11 @@ class RequestTracker:
 
     def can_submit(self) -> bool:
         self._follow_worker()
-        return self.in_flight is None and self.worker.can_submit()
+        return self.in_flight is None and self.supervisor.can_submit()
 
     def submit(self, request, episode_id: int, image_stamp: float, now: float, chunk=None,
                image_received: float = float("nan")) -> bool:
-        if not self.worker.submit(request):
+        if not self.supervisor.submit(request):
             return False
         self.in_flight = InFlight(request.request_id, episode_id, image_stamp, chunk, now,
                                   image_received)
@@ -67,6 +67,6 @@ class RequestTracker:
 
     def _follow_worker(self) -> None:
         # A worker that died or hung with our request will never answer it.
-        if self.worker.generation != self._generation:
-            self._generation = self.worker.generation
+        if self.supervisor.generation != self._generation:
+            self._generation = self.supervisor.generation
             self.in_flight = self.completing = None

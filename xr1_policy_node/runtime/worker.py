@@ -36,7 +36,7 @@ from xr1_policy_node.runtime.jobs import (
     PolicySpec,
     SolveRequest,
 )
-from xr1_policy_node.runtime.sched import normal_scheduling
+from xr1_policy_node.runtime.rt_priority import normal_scheduling
 
 STARTING, READY, FAILED, DEAD = "starting", "ready", "failed", "dead"
 

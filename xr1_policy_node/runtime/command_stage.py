@@ -1,4 +1,4 @@
-"""Executor (combined and executor roles): scheduler waypoints -> ruckig + safety guard ->
+"""CommandStage (combined and executor roles): scheduler waypoints -> ruckig + safety guard ->
 one Command per tick, holding when the controller says so.
 
 It seeds the motion from the measured posture (at start, after a gap, after a reset or a
@@ -31,7 +31,7 @@ class Command:
     hold: bool  # a stop / hold command (e-stop, fault, idle)
 
 
-class Executor:
+class CommandStage:
     def __init__(self, cfg: NodeConfig, motion: MotionStage, scheduler: ChunkScheduler,
                  trace: LatencyTrace) -> None:
         self.cfg = cfg

@@ -1,5 +1,5 @@
-"""Thread scheduling: SCHED_FIFO for the threads the control tick depends on, normal for the
-rest. Linux schedules threads, so pid 0 below is the calling thread, and a thread or process
+"""Thread priorities (not chunk scheduling: that is scheduler.py): SCHED_FIFO for the threads
+the control tick depends on, normal for the rest. Linux schedules threads, so pid 0 below is the calling thread, and a thread or process
 inherits the policy of the thread that starts it."""
 
 from __future__ import annotations

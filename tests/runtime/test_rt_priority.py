@@ -1,4 +1,4 @@
-"""Scheduling of the node's threads: the executor thread below the control thread, and
+"""Priorities of the node's threads (runtime/rt_priority.py): the callback thread below the control thread, and
 inference never SCHED_FIFO, even when started from a SCHED_FIFO thread (it inherits it)."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from xr1_policy_node.kinematics.names import ROBOT_YAML
 from xr1_policy_node.runtime.config import NodeConfig
 from xr1_policy_node.runtime.jobs import PolicySpec
 from xr1_policy_node.runtime.observation import CAMERA_KEYS
-from xr1_policy_node.runtime.sched import request_fifo
+from xr1_policy_node.runtime.rt_priority import request_fifo
 from xr1_policy_node.runtime.worker import READY, ProcessWorker, ThreadWorker
 
 SPEC = PolicySpec(robot_description=str(ROBOT_YAML), scripted="wave")
