@@ -3,7 +3,7 @@
 Runs the sim bridge and the policy node (tiny random checkpoint) as real processes, several
 ways, side by side: the node idle (no inference); running with the inference worker in its
 own process (the default: control thread SCHED_FIFO); the same with the worker subscribing
-to the cameras itself (cameras_in_worker), with the executor thread SCHED_FIFO below the tick
+to the cameras itself (cameras_in_worker), with the callback thread SCHED_FIFO below the tick
 (executor_priority), and with both; the same with the whole joint plan
 solved before the worker answers (plan_ahead_steps 0: IK on the latency path); the same at
 normal priority
@@ -85,7 +85,7 @@ CASES = (  # name, instruction sent, node params
     ("process_worker", True, ()),
     # The worker subscribes to the cameras itself: no image enters the control process.
     ("cameras_in_worker", True, ("cameras_in_worker=true",)),
-    # The executor thread SCHED_FIFO below the control thread: the OS no longer preempts it
+    # The callback thread SCHED_FIFO below the control thread: the OS no longer preempts it
     # while it holds the GIL the tick waits for.
     ("executor_fifo", True, ("executor_priority=10",)),
     ("both", True, ("cameras_in_worker=true", "executor_priority=10")),

@@ -56,7 +56,7 @@ def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, prob
     from xr1_msgs_py import qos, topics
 
     # The shipped config: the node on sim time (/clock from the bridge); opt_in: the worker
-    # subscribes to the cameras itself and the executor thread runs SCHED_FIFO.
+    # subscribes to the cameras itself and the callback thread runs SCHED_FIFO.
     bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint, *opt_in)
     chunks = Listener(ActionChunk, topics.ACTION_CHUNK, qos.CHUNK_QOS)
     try:
