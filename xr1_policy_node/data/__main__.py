@@ -2,6 +2,8 @@
 
   record  --sim-config checkpoints/sim_small.yaml --seeds 1000:1160 --out data/demos [--workers 2]
   inspect data/demos        (what the dataset reader would use and skip, with reasons)
+  export  data/demos --lerobot DIR [--topic-map MAP] [--robot-type NAME]
+                            (recordings -> a LeRobotDataset v3.0: data/lerobot_format.py)
 """
 
 from __future__ import annotations
@@ -33,15 +35,43 @@ def main(argv: list[str] | None = None) -> int:
                      help="recording processes, each on its own ROS_DOMAIN_ID (one per core)")
     ins = sub.add_parser("inspect", help="read bags as the dataset reader does; report skips")
     ins.add_argument("paths", nargs="+")
+    ins.add_argument("--topic-map", default="", help="read any ROS 2 bag through this topic map")
+    exp = sub.add_parser("export", help="recordings -> a LeRobotDataset v3.0 directory")
+    exp.add_argument("paths", nargs="+")
+    exp.add_argument("--lerobot", required=True, help="the dataset directory to write (new or empty)")
+    exp.add_argument("--topic-map", default="",
+                     help="read any ROS 2 bag through this topic map (default: xr1's demo bags)")
+    exp.add_argument("--robot-type", default="xr1_bimanual", help="info.json's robot_type")
+    exp.add_argument("--include-failed", action="store_true",
+                     help="also export episodes whose /sim/milestones says not placed")
     args = parser.parse_args(argv)
 
     if args.cmd == "record":  # the sim in the loop: xr1_policy_node/sim_loop/record.py
         from xr1_policy_node.sim_loop.record import record_command
 
         return record_command(args)
-    from .reader import read_demos
+    from .reader import DatasetError, ReaderOptions, read_demos
 
-    demos = read_demos(args.paths, progress=True, keep=False)
+    opt = ReaderOptions(topic_map=args.topic_map, **({"require_success": not args.include_failed}
+                                                      if args.cmd == "export" else {}))
+    try:
+        demos = read_demos(args.paths, progress=True, keep=args.cmd == "export", opt=opt)
+    except DatasetError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if args.cmd == "export":
+        from .lerobot_format import LeRobotFormatError, series_from_episodes, write_dataset
+        from .reader import DEFAULT_ROBOT
+
+        try:
+            info = write_dataset(args.lerobot, *series_from_episodes(demos.episodes, DEFAULT_ROBOT),
+                                 robot_type=args.robot_type)
+        except LeRobotFormatError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print(json.dumps({**demos.report(), "lerobot": args.lerobot, "episodes": info["total_episodes"],
+                          "frames": info["total_frames"], "fps": info["fps"]}, indent=2))
+        return 0
     print(json.dumps(demos.report(), indent=2))
     return 0
 

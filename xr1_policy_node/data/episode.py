@@ -31,6 +31,8 @@ class Episode:
     committed: np.ndarray | None = None
     unmatched: int = 0  # chunks dropped for lack of a camera frame near their stamp
     step_dt: float = 0.0  # [s] between a chunk's actions, as recorded (0: not known)
+    # (N, 3) the measured base twist (vx, vy, wz, base frame) at each sample; None: not recorded
+    base_twist: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.states.shape[0])

@@ -14,11 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
+from xr1_msgs_py import topics
 from xr1_policy_node.kinematics.codec import ActionCodec
 from xr1_policy_node.kinematics.description import RobotDescription
 
 from .episode import BadRecording, Episode, check_gaps
-from .labels import chunk_from_motion
+from .labels import chunk_from_motion, interpolate
 from .topic_map import TopicMap
 
 
@@ -48,8 +49,6 @@ def read_mapped_episode(path: Path | str, desc: RobotDescription, codec: ActionC
                         tmap: TopicMap, horizon: int = 30) -> Episode:
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.typesys import Stores, get_typestore
-
-    from xr1_msgs_py import MessageError, image_to_numpy
 
     path = Path(path)
     if path.name in tmap.failed:
@@ -108,31 +107,48 @@ def read_mapped_episode(path: Path | str, desc: RobotDescription, codec: ActionC
         times = np.arange(max(ego[0], q_stamps[0]), min(ego[-1], q_stamps[-1]), 1.0 / tmap.sample_rate_hz)
     else:
         times = ego[(ego >= q_stamps[0]) & (ego <= q_stamps[-1])]
+    return episode_from_motion(path, instruction, times, frames, q_stamps, q, tw_stamps, tw, codec,
+                               horizon, tmap.action_dt, tmap.camera_tolerance_s,
+                               {v: tmap.cameras[v] for v in frames})
+
+
+def episode_from_motion(path: Path, instruction: str, times: np.ndarray, frames: dict, q_stamps: np.ndarray,
+                        q: np.ndarray, tw_stamps: np.ndarray | None, tw: np.ndarray | None,
+                        codec: ActionCodec, horizon: int, action_dt: float, tolerance_s: float,
+                        names: dict[str, str]) -> Episode:
+    """Samples at `times`: the frame of each view nearest in time (within tolerance_s; frames:
+    view -> (stamps, images or Image messages)), the state and a chunk derived from the joint
+    trajectory (q_stamps, q) and the base twist. `names`: what to call a view in errors."""
+    from xr1_msgs_py import MessageError, image_to_numpy
+
     views: dict[str, list[np.ndarray]] = {v: [] for v in frames}
     states, actions, stamps, refs = [], [], [], []
     unmatched = 0
     for t in times:
         picks = {}
-        for view, (fs, msgs) in frames.items():
+        for view, (fs, items) in frames.items():
             i = int(np.argmin(np.abs(fs - t)))
-            if abs(fs[i] - t) <= tmap.camera_tolerance_s:
-                picks[view] = msgs[i]
+            if abs(fs[i] - t) <= tolerance_s:
+                picks[view] = items[i]
         if len(picks) != len(frames):
             unmatched += 1
             continue
-        for view, msg in picks.items():
+        for view, item in picks.items():
+            if isinstance(item, np.ndarray):
+                views[view].append(item)
+                continue
             try:
-                views[view].append(np.array(image_to_numpy(msg, "rgb8")))
+                views[view].append(np.array(image_to_numpy(item, "rgb8")))
             except MessageError as e:
-                raise BadRecording(f"bad image: {tmap.cameras[view]}: {e}") from None
-        a, ref = chunk_from_motion(codec, q_stamps, q, float(t), horizon, tmap.action_dt, tw_stamps, tw)
+                raise BadRecording(f"bad image: {names[view]}: {e}") from None
+        a, ref = chunk_from_motion(codec, q_stamps, q, float(t), horizon, action_dt, tw_stamps, tw)
         states.append(codec.state_vector(ref))
         actions.append(a)
         stamps.append(float(t))
         refs.append(ref)
     if len(states) < 2:
         raise BadRecording(f"gap: only {len(states)} sample times have all three views within "
-                           f"{tmap.camera_tolerance_s} s")
+                           f"{tolerance_s} s")
     try:
         images = {v: np.stack(x) for v, x in views.items()}
     except ValueError as e:
@@ -141,8 +157,11 @@ def read_mapped_episode(path: Path | str, desc: RobotDescription, codec: ActionC
     for e in codec.layout.entries:
         if e.masked:
             mask[e.slice] = False
+    base = None
+    if tw is not None and tw_stamps is not None and len(tw_stamps):
+        base = interpolate(tw_stamps, tw, np.maximum(np.asarray(stamps), tw_stamps[0])).astype(np.float32)
     return Episode(path, instruction, images, np.asarray(states, np.float32), np.stack(actions), mask,
-                   np.asarray(stamps), np.asarray(refs), None, unmatched, tmap.action_dt)
+                   np.asarray(stamps), np.asarray(refs), None, unmatched, action_dt, base)
 
 
 def _joint_states(msgs: list, desc: RobotDescription, tmap: TopicMap) -> tuple[np.ndarray, np.ndarray]:
@@ -185,3 +204,48 @@ def _task(tmap: TopicMap, path: Path, decode, first: float) -> str:
     texts = decode(value)
     before = [m.data for s, m in texts if s <= first + 1e-3] or [texts[0][1].data]
     return str(before[-1])
+
+
+def read_lerobot_episodes(root: Path | str, desc: RobotDescription, codec: ActionCodec, horizon: int = 30,
+                          action_dt: float = 1 / 30):
+    """(name, Episode or None, skip reason) for every episode of a LeRobotDataset v3.0 directory
+    (data/lerobot_format.py): labels derived from `observation.state` (the joint positions,
+    matched to the robot by the feature's joint names) as from a bag's joint states."""
+    from .lerobot_format import LeRobotFormatError, read_dataset, read_info
+
+    root = Path(root)
+    try:
+        info = read_info(root)
+    except LeRobotFormatError as e:
+        raise BadRecording(str(e)) from None
+    fps = float(info["fps"])
+    names = list(info["features"]["observation.state"].get("names") or [])
+    lacking = [j for j in desc.joint_order if j not in names]
+    views = tuple(c.key for c in topics.CAMERA_TABLE)
+    try:
+        series_iter = read_dataset(root, views)
+        for name, series, why in series_iter:
+            if series is None:
+                yield name, None, why
+                continue
+            if lacking:
+                yield name, None, (f"unknown joints: observation.state names lack the robot's {lacking}")
+                continue
+            q = series.joint_positions[:, [names.index(j) for j in desc.joint_order]]
+            if not np.all(np.isfinite(q)):
+                yield name, None, "NaN: observation.state"
+                continue
+            ts = series.timestamps
+            try:
+                _increasing("timestamp", ts)
+                frames = {v: (ts, list(series.images[v])) for v in views}
+                e = episode_from_motion(Path(root) / name.split("/", 1)[1], series.task, ts, frames, ts, q,
+                                        ts if series.base_twist is not None else None, series.base_twist,
+                                        codec, horizon, action_dt, 0.5 / fps,
+                                        {v: f"observation.images.{v}" for v in views})
+            except BadRecording as e:
+                yield name, None, str(e)
+                continue
+            yield name, e, ""
+    except LeRobotFormatError as e:
+        raise BadRecording(str(e)) from None

@@ -33,6 +33,7 @@ from xr1_policy_node.recording.demo_format import (
 
 from .committed import executing_continuations
 from .episode import BadRecording, Episode, check_gaps
+from .lerobot_format import is_lerobot_dataset
 
 DEFAULT_ROBOT = Path(__file__).resolve().parents[2] / "config/robots/xr1_bimanual/robot.yaml"
 REQUIRED_TOPICS = (*CAMERA_TOPICS.values(), INSTRUCTION_TOPIC, CHUNK_TOPIC)
@@ -198,11 +199,12 @@ def _reference_q(ref, joint_order: tuple[str, ...]) -> np.ndarray:
 
 
 def _is_bag(d: Path) -> bool:
-    return any(d.glob("*.mcap")) or any(d.glob("*.db3"))
+    return any(d.glob("*.mcap")) or any(d.glob("*.db3")) or is_lerobot_dataset(d)
 
 
 def find_bags(paths: list[str | Path]) -> list[Path]:
-    """Bag directories under `paths` (a bag = a directory holding an .mcap or sqlite3 .db3 file)."""
+    """Recordings under `paths`: bag directories (an .mcap or sqlite3 .db3 file in them) and
+    LeRobotDataset v3.0 directories (meta/info.json)."""
     found: list[Path] = []
     for p in map(Path, paths):
         if not p.exists():
@@ -235,6 +237,15 @@ def iter_episodes(paths: list[str | Path], robot_yaml: str | Path = DEFAULT_ROBO
             raise DatasetError(str(e)) from e
         read = lambda bag: read_mapped_episode(bag, desc, codec, tmap, opt.horizon)  # noqa: E731
     for bag in tqdm(bags, desc="reading demos", unit="bag", disable=not progress):
+        if is_lerobot_dataset(bag):  # many episodes in one directory
+            from .mapped_reader import read_lerobot_episodes
+
+            try:
+                for name, episode, why in read_lerobot_episodes(bag, desc, codec, opt.horizon if opt else 30):
+                    yield bag.parent / name, episode, why
+            except BadRecording as e:
+                yield bag, None, str(e)
+            continue
         try:
             yield bag, read(bag), ""
         except BadRecording as e:

@@ -1,0 +1,106 @@
+"""LeRobotDataset v3.0 both ways (data/lerobot_format.py): recordings exported, read back and
+trained on; the labels derived from observation.state equal those derived from the bag."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import FRAMES
+from test_derived_labels import MAP, _strip_chunks
+
+from xr1_policy_node.data.__main__ import main as data_main
+from xr1_policy_node.data.lerobot_format import read_info
+from xr1_policy_node.data.mapped_reader import read_mapped_episode
+from xr1_policy_node.data.reader import DEFAULT_ROBOT, DatasetError, ReaderOptions, read_demos
+from xr1_policy_node.kinematics.codec import ActionCodec
+from xr1_policy_node.kinematics.description import RobotDescription
+
+DESC = RobotDescription.load(DEFAULT_ROBOT)
+CODEC = ActionCodec(DESC)
+
+
+@pytest.fixture(scope="module")
+def exported(tiny_demo, tmp_path_factory):
+    bag, _, spec = tiny_demo
+    root = tmp_path_factory.mktemp("lerobot")
+    assert data_main(["export", str(bag), "--lerobot", str(root / "ds"), "--include-failed"]) == 0
+    return bag, spec, root / "ds"
+
+
+def test_the_export_is_the_documented_v3_layout(exported):
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    _, spec, ds = exported
+    info = read_info(ds)
+    assert info["codebase_version"] == "v3.0" and info["fps"] == 15
+    assert (info["total_episodes"], info["total_frames"], info["total_tasks"]) == (1, FRAMES, 1)
+    feats = info["features"]
+    assert feats["observation.state"]["names"] == list(DESC.joint_order)
+    assert feats["observation.images.ego"] == {"dtype": "image", "shape": [224, 224, 3],
+                                               "names": ["height", "width", "channels"]}
+    table = pq.read_table(ds / "data/chunk-000/file-000.parquet")
+    assert set(table.column_names) == set(feats)
+    assert table.num_rows == FRAMES and table["index"].to_pylist() == list(range(FRAMES))
+    tasks = pd.read_parquet(ds / "meta/tasks.parquet")
+    assert list(tasks.index) == [spec.instruction] and list(tasks["task_index"]) == [0]
+    [ep] = pq.read_table(ds / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
+    assert (ep["length"], ep["dataset_from_index"], ep["dataset_to_index"]) == (FRAMES, 0, FRAMES)
+    stats = json.loads((ds / "meta/stats.json").read_text())
+    assert np.array(stats["observation.images.ego"]["mean"]).shape == (3, 1, 1)
+    assert len(stats["observation.state"]["q99"]) == len(DESC.joint_order)
+    # the action is the next frame's joint positions, the last frame's its own
+    state = np.array(table["observation.state"].to_pylist())
+    np.testing.assert_array_equal(np.array(table["action"].to_pylist())[:-1], state[1:])
+
+
+def test_read_back_it_gives_the_bags_samples_and_labels(exported, tmp_path):
+    bag, spec, ds = exported
+    [e] = read_demos([ds], DEFAULT_ROBOT, ReaderOptions(require_success=False)).episodes
+    ref = read_mapped_episode(_strip_chunks(bag, tmp_path / "plain"), DESC, CODEC, MAP)
+    assert e.instruction == ref.instruction == spec.instruction and len(e) == len(ref) == FRAMES
+    for view in ref.images:  # PNG in the parquet: the bag's pixels
+        np.testing.assert_array_equal(e.images[view], ref.images[view])
+    # joint positions stored as float32: labels and states equal to float32 rounding
+    np.testing.assert_allclose(e.states, ref.states, atol=1e-5)
+    np.testing.assert_allclose(e.actions, ref.actions, atol=1e-5)
+    np.testing.assert_allclose(e.stamps - e.stamps[0], ref.stamps - ref.stamps[0], atol=1e-6)
+
+
+def test_train_from_a_lerobot_directory(exported, tmp_path):
+    from xr1_policy_node.model import Policy
+    from xr1_policy_node.train.__main__ import main
+    from xr1_policy_node.train.preset import init_small_checkpoint
+
+    _, spec, ds = exported
+    init = init_small_checkpoint(tmp_path / "init", seed=1, instructions=[spec.instruction])
+    assert main(["--data", str(ds), "--init", str(init), "--out", str(tmp_path / "run"), "--steps", "2",
+                 "--batch-size", "2", "--val-episodes", "0", "--export", str(tmp_path / "policy")]) == 0
+    assert Policy.from_checkpoint(tmp_path / "policy").cfg.chunk_size == 30
+
+
+def test_bad_datasets_are_refused_or_skipped_with_reasons(exported, tmp_path, capsys):
+    import shutil
+
+    _, _, ds = exported
+    broken = tmp_path / "broken"
+    shutil.copytree(ds, broken)
+    data = broken / "data/chunk-000/file-000.parquet"
+    data.write_bytes(data.read_bytes()[: data.stat().st_size // 3])  # a truncated parquet file
+    with pytest.raises(DatasetError) as err:
+        read_demos([broken], DEFAULT_ROBOT)
+    assert "unreadable: file-000.parquet" in str(err.value) and len(str(err.value).splitlines()) == 1
+    old = tmp_path / "old"
+    shutil.copytree(ds, old)
+    info = json.loads((old / "meta/info.json").read_text())
+    (old / "meta/info.json").write_text(json.dumps({**info, "codebase_version": "v2.1"}))
+    demos = read_demos([ds, old], DEFAULT_ROBOT, ReaderOptions(require_success=False))
+    assert len(demos.episodes) == 1
+    assert any("codebase_version 'v2.1'" in why for why in demos.skipped.values())
+    # export refuses a non-empty target, in one line
+    assert data_main(["export", str(ds), "--lerobot", str(ds)]) == 2
+    assert "exists and is not empty" in capsys.readouterr().err
+    assert Path(ds / "meta/info.json").is_file()  # and left it as it was
