@@ -234,6 +234,43 @@ def test_bad_chunk_message_raises_naming_the_field():
     assert err.value.field == "reference_state.position"
 
 
+def test_the_runtime_chunk_converts_both_ways_in_joint_order():
+    """ChunkFields (the runtime's Chunk extends it) <-> message: the reference state is named
+    on the way out and put back in the asked joint order; joints the message lacks are a
+    MessageError on reference_state.name, and the message's own checks still apply."""
+    from dataclasses import dataclass
+
+    from xr1_msgs_py.chunk import chunk_fields_to_msg, msg_to_chunk_fields
+    from xr1_msgs_py.chunk_fields import ChunkFields
+
+    @dataclass(frozen=True)
+    class Extended(ChunkFields):  # as runtime.chunk.Chunk extends it
+        image_stamp: float = math.nan
+
+    names = ("a", "b", "c")
+    sent = ChunkFields(chunk_id=7, episode_id=2, stamp=4.5, step_dt=1 / 30,
+                       actions=np.arange(6, dtype=np.float32).reshape(3, 2),
+                       reference_q=np.array([0.1, 0.2, 0.3]), prefix_length=1, source="s",
+                       inference_latency=0.05, layout_version="1")
+    msg = chunk_fields_to_msg(sent, names)
+    assert list(msg.reference_state.name) == list(names) and msg.layout_version == "1"
+    got = msg_to_chunk_fields(msg, ("c", "a"), Extended, image_stamp=4.0)
+    assert type(got) is Extended and got.image_stamp == 4.0
+    np.testing.assert_array_equal(got.reference_q, [0.3, 0.1])
+    np.testing.assert_array_equal(got.actions, sent.actions)
+    assert (got.chunk_id, got.episode_id, got.stamp, got.step_dt, got.prefix_length, got.source,
+            got.inference_latency) == (7, 2, 4.5, 1 / 30, 1, "s", 0.05)
+    with pytest.raises(MessageError) as err:
+        msg_to_chunk_fields(msg, ("a", "z"))
+    assert err.value.field == "reference_state.name" and "'z'" in str(err.value)
+    msg.horizon = 4
+    with pytest.raises(MessageError, match="actions: has 6 values"):
+        msg_to_chunk_fields(msg, names)
+    with pytest.raises(MessageError) as err:
+        chunk_fields_to_msg(ChunkFields(1, 1, 0.0, 0.0, sent.actions, sent.reference_q), names)
+    assert err.value.field == "step_dt"
+
+
 @given(st.integers(-(2**31) * 10**9, (2**31 - 1) * 10**9 + 999_999_999))
 def test_stamp_ns_round_trip_is_exact(ns):
     stamp = ns_to_stamp(ns)
