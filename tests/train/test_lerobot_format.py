@@ -104,3 +104,27 @@ def test_bad_datasets_are_refused_or_skipped_with_reasons(exported, tmp_path, ca
     assert data_main(["export", str(ds), "--lerobot", str(ds)]) == 2
     assert "exists and is not empty" in capsys.readouterr().err
     assert Path(ds / "meta/info.json").is_file()  # and left it as it was
+
+
+FIXTURE = Path(__file__).resolve().parents[1] / "fixtures/lerobot_v30_video"
+
+
+def test_a_dataset_written_by_lerobots_own_writer_trains_here():
+    """tests/fixtures/lerobot_v30_video was written once by lerobot 0.4.4's LeRobotDataset.create /
+    add_frame / save_episode / finalize (two episodes of 12 frames, our robot's joint names,
+    three 64 x 64 AV1 video features, two tasks): its layout, its video chunk and each
+    episode's from_timestamp are read here without lerobot."""
+    import av
+
+    demos = read_demos([FIXTURE], DEFAULT_ROBOT, ReaderOptions(require_success=False))
+    assert [len(e) for e in demos.episodes] == [12, 12]
+    assert [e.instruction for e in demos.episodes] == ["pick up the green cube and drop it in the bin",
+                                                      "put the red cube in the bin"]
+    with av.open(str(FIXTURE / "videos/observation.images.ego/chunk-000/file-000.mp4")) as c:
+        frames = np.stack([f.to_ndarray(format="rgb24") for f in c.decode(video=0)])
+    assert frames.shape == (24, 64, 64, 3)
+    # the second episode starts 12 frames into the chunk's video (its from_timestamp)
+    np.testing.assert_array_equal(demos.episodes[0].images["ego"], frames[:12])
+    np.testing.assert_array_equal(demos.episodes[1].images["ego"], frames[12:])
+    for e in demos.episodes:
+        assert e.actions.shape == (12, 30, CODEC.layout.dim) and np.all(np.isfinite(e.actions))
