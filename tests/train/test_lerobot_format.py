@@ -64,9 +64,10 @@ def test_read_back_it_gives_the_bags_samples_and_labels(exported, tmp_path):
     assert e.instruction == ref.instruction == spec.instruction and len(e) == len(ref) == FRAMES
     for view in ref.images:  # PNG in the parquet: the bag's pixels
         np.testing.assert_array_equal(e.images[view], ref.images[view])
-    # joint positions stored as float32: labels and states equal to float32 rounding
-    np.testing.assert_allclose(e.states, ref.states, atol=1e-5)
-    np.testing.assert_allclose(e.actions, ref.actions, atol=1e-5)
+    # joint positions stored as recorded (float64): the same states; the labels to the rounding
+    # of LeRobot's float32 timestamps (the action times come from them)
+    np.testing.assert_array_equal(e.states, ref.states)
+    np.testing.assert_allclose(e.actions, ref.actions, rtol=1e-5, atol=1e-9)
     np.testing.assert_allclose(e.stamps - e.stamps[0], ref.stamps - ref.stamps[0], atol=1e-6)
 
 

@@ -12,7 +12,8 @@
 
 What xr1 writes, one row per camera frame of a recording (its ego frames):
 - `observation.state`: the robot's joint positions (the robot description's joint order, its
-  names in the feature's `names`);
+  names in the feature's `names`), float64 as recorded, so that labels derived from the export
+  equal those derived from the bag bit for bit;
 - `action`: the joint positions of the next frame (LeRobot's convention for a joint-space
   recording: the target the robot reached next; the last frame repeats its state);
 - `observation.base_twist` (vx, vy, wz in the base frame) where the recording has a base;
@@ -104,7 +105,7 @@ def write_dataset(out: Path | str, episodes: Iterable[FrameSeries], fps: float, 
     for ei, e in enumerate(episodes):
         n = len(e.timestamps)
         ti = tasks.setdefault(e.task, len(tasks))
-        q = np.asarray(e.joint_positions, np.float32)
+        q = np.asarray(e.joint_positions, np.float64)
         cols[STATE] += list(q)
         cols[ACTION] += list(np.concatenate([q[1:], q[-1:]]))
         cols["timestamp"] += list(np.asarray(e.timestamps - e.timestamps[0], np.float32))
@@ -115,12 +116,13 @@ def write_dataset(out: Path | str, episodes: Iterable[FrameSeries], fps: float, 
         for v in views:
             cols[IMAGE_PREFIX + v] += [{"bytes": _png(img), "path": None} for img in e.images[v]]
         if has_twist:
-            cols[TWIST] += list(np.asarray(e.base_twist, np.float32))
+            cols[TWIST] += list(np.asarray(e.base_twist, np.float64))
         ep_rows.append({"episode_index": ei, "tasks": [e.task], "length": n, "data/chunk_index": 0,
                         "data/file_index": 0, "dataset_from_index": index, "dataset_to_index": index + n,
                         "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0})
         index += n
-    vec = lambda k, w: pa.array([np.asarray(r, np.float32) for r in cols[k]], type=pa.list_(pa.float32(), w))  # noqa: E731
+    # float64, as recorded: labels derived from the export equal those from the bag, bit for bit
+    vec = lambda k, w: pa.array([np.asarray(r, np.float64) for r in cols[k]], type=pa.list_(pa.float64(), w))  # noqa: E731
     image = pa.struct([("bytes", pa.binary()), ("path", pa.string())])
     arrays = {STATE: vec(STATE, len(joint_names)), ACTION: vec(ACTION, len(joint_names)),
               **({TWIST: vec(TWIST, 3)} if has_twist else {}),
@@ -135,9 +137,9 @@ def write_dataset(out: Path | str, episodes: Iterable[FrameSeries], fps: float, 
 
     h, w = episodes[0].images[views[0]].shape[1:3]
     scalar = lambda dt: {"dtype": dt, "shape": [1], "names": None}  # noqa: E731
-    features = {STATE: {"dtype": "float32", "shape": [len(joint_names)], "names": list(joint_names)},
-                ACTION: {"dtype": "float32", "shape": [len(joint_names)], "names": list(joint_names)},
-                **({TWIST: {"dtype": "float32", "shape": [3], "names": ["vx", "vy", "wz"]}} if has_twist else {}),
+    features = {STATE: {"dtype": "float64", "shape": [len(joint_names)], "names": list(joint_names)},
+                ACTION: {"dtype": "float64", "shape": [len(joint_names)], "names": list(joint_names)},
+                **({TWIST: {"dtype": "float64", "shape": [3], "names": ["vx", "vy", "wz"]}} if has_twist else {}),
                 **{IMAGE_PREFIX + v: {"dtype": "image", "shape": [int(h), int(w), 3],
                                       "names": ["height", "width", "channels"]} for v in views},
                 "timestamp": scalar("float32"), "frame_index": scalar("int64"),
