@@ -19,6 +19,7 @@ print("lerobot loaded:", ds.num_episodes, "episodes", ds.num_frames, "frames, fp
       "features", sorted(ds.features))
 table = pq.read_table(f"{root}/data/chunk-000/file-000.parquet").to_pydict()
 bad = 0
+# lerobot hands float features to torch as float32: our float64 columns, rounded
 for i in range(len(ds)):
     item = ds[i]
     bad += not np.array_equal(item["observation.state"].numpy(),
