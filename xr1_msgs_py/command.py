@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Twist, TwistStamped
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -22,8 +23,8 @@ def trajectory_msg(names: Sequence[str], positions, velocities, lead_s: float,
         traj.header.stamp = sec_to_stamp(stamp)
     traj.joint_names = list(names)
     point = JointTrajectoryPoint()
-    point.positions = [float(v) for v in positions]
-    point.velocities = [float(v) for v in velocities]
+    point.positions = np.asarray(positions, dtype=np.float64).tolist()
+    point.velocities = np.asarray(velocities, dtype=np.float64).tolist()
     point.time_from_start = Duration(sec=int(lead_s), nanosec=int((lead_s % 1) * 1e9))
     traj.points = [point]
     return traj
