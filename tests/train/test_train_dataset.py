@@ -214,3 +214,24 @@ def test_all_targets_records_each_scene_once_per_cube(tmp_path):
     again = record_demos(load_config(SIM_SMALL), [7], tmp_path, DemoOptions(max_frames=3),
                          progress=False, all_targets=True)
     assert again == []  # resumable: bags that exist are kept
+
+
+def test_a_cache_is_built_episode_by_episode_and_read_lazily(tiny_demo, tmp_path):
+    from xr1_policy_node.data.dataset import arrays_from_bags, load_cache
+
+    bag, _, _ = tiny_demo
+    cfg = small_config()
+    opt = ReaderOptions(require_success=False, min_samples=3)
+    mem, _ = arrays_from_bags([bag], cfg, opt)
+    disk, skipped = arrays_from_bags([bag], cfg, opt, cache=tmp_path / "cache", cache_meta={"key": 1})
+    assert isinstance(disk.images["ego"], np.memmap) and not skipped
+    for cam in mem.images:
+        np.testing.assert_array_equal(disk.images[cam], mem.images[cam])
+    np.testing.assert_array_equal(disk.states, mem.states)
+    np.testing.assert_array_equal(disk.actions, mem.actions)
+    np.testing.assert_array_equal(disk.action_mask, mem.action_mask)
+    assert load_cache(tmp_path / "cache")[1] == {"key": 1, "skipped": {}}
+    raw = tmp_path / "cache" / "images_ego.raw"
+    raw.write_bytes(raw.read_bytes()[:-10])
+    with pytest.raises(DatasetError, match="images_ego.raw: missing or truncated"):
+        load_cache(tmp_path / "cache")

@@ -54,7 +54,7 @@ def _config_for(init: str, seed: int, out: Path, tokenizer: str = "qwen3", image
 
 
 def load_data(args: argparse.Namespace, cfg):
-    from xr1_policy_node.data.dataset import arrays_from_bags, load_cache, save_cache
+    from xr1_policy_node.data.dataset import arrays_from_bags, load_cache
     from xr1_policy_node.data.reader import DatasetError, ReaderOptions, find_bags
 
     cache = Path(args.cache) if args.cache else None
@@ -81,14 +81,22 @@ def load_data(args: argparse.Namespace, cfg):
     reader = ReaderOptions(frame_stride=args.frame_stride, require_success=not args.include_failed,
                            min_samples=args.min_samples, topic_map=args.topic_map or "",
                            horizon=cfg.chunk_size)
-    arrays, skipped = arrays_from_bags(args.data, cfg, reader, progress=True)
+    # With a cache, each recording goes to disk as it is read (a dataset larger than memory),
+    # into a sibling renamed into place when complete; the arrays are memory-mapped from it.
+    building = None if cache is None else cache.with_name(cache.name + ".partial")
+    if building is not None:
+        shutil.rmtree(building, ignore_errors=True)
+    arrays, skipped = arrays_from_bags(args.data, cfg, reader, progress=True, cache=building,
+                                       cache_meta={"key": key})
     print(f"[train] {len(arrays.instructions)} recordings used ({len(arrays)} samples), "
           f"{len(skipped)} skipped, in {time.monotonic() - t0:.0f} s", flush=True)
     for bag, reason in skipped.items():
         print(f"[train]   skipped {bag}: {reason}", flush=True)
-    if cache is not None:
-        save_cache(arrays, cache, {"key": key, "skipped": skipped})
-        arrays, _ = load_cache(cache)  # memory-mapped views
+    if building is not None:
+        if cache.exists():
+            shutil.rmtree(cache)
+        building.rename(cache)
+        arrays, _ = load_cache(cache)  # memory-mapped from where it now is
     return arrays
 
 
