@@ -22,10 +22,10 @@ xr1_policy_node:
     max_instruction_bytes: 1024
     dry_run: false
     worker: "process"            # process | thread
-    cameras_in_worker: false     # true: the process worker subscribes to the cameras itself
+    cameras_in_worker: "auto"    # true: the process worker subscribes to the cameras itself; auto: on with >= 4 CPUs
     inference_extra_delay_s: 0.0
     control_priority: 50         # SCHED_FIFO of the wall-clock control thread; 0: normal
-    executor_priority: 0         # SCHED_FIFO of the thread running the callbacks (10: below it)
+    executor_priority: -1        # SCHED_FIFO of the thread running the callbacks (10: below it); -1: auto, 10 with >= 4 CPUs
     worker_nice: 0               # 1..19: the inference worker yields the CPU (see NodeConfig)
     torch_threads: 1             # 0: one per core (torch default); see NodeConfig
     device: "auto"               # auto (CUDA when torch sees a GPU) | cpu | cuda | cuda:N

@@ -47,6 +47,7 @@ def main(args: list[str] | None = None) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    from xr1_policy_node.runtime.config import resolve_auto
     from xr1_policy_node.runtime.rt_priority import request_fifo
 
     argv = sys.argv[1:] if args is None else args
@@ -83,7 +84,8 @@ def main(args: list[str] | None = None) -> int:
             node.trigger_activate()
         # This thread runs every callback (the callback thread); at normal priority the OS preempts it while it
         # holds the GIL, and the control tick waits for it (NodeConfig.executor_priority).
-        priority = node.cfg.executor_priority if node.cfg.control_priority > 0 else 0
+        _, priority, _ = resolve_auto(node.cfg)  # -1: by the CPUs this process may use
+        priority = priority if node.cfg.control_priority > 0 else 0
         if refused := request_fifo(priority):
             node.get_logger().warning(f"callback thread at normal priority: {refused}")
         while not stop.is_set() and rclpy.ok():

@@ -26,7 +26,7 @@ from xr1_msgs_py.command import trajectory_msg, twist_msg
 from xr1_msgs_py.diagnostics import diagnostics_msg
 from xr1_policy_node.node_base import LIVE_PARAMETERS, NODE_NAME, ServingNode, make_supervisor
 from xr1_policy_node.robot_channel import RobotChannel
-from xr1_policy_node.runtime.config import NodeConfig
+from xr1_policy_node.runtime.config import NodeConfig, resolve_auto
 from xr1_policy_node.runtime.control_thread import ControlThread
 from xr1_policy_node.runtime.controller import Command, Controller
 from xr1_policy_node.runtime.modes import Mode
@@ -50,8 +50,12 @@ class PolicyNode(ServingNode):
         self._control_group = MutuallyExclusiveCallbackGroup()  # the 100 Hz timer (and e-stop)
         status = MutuallyExclusiveCallbackGroup()
         executor = cfg.role == "executor"
-        # Images go to the process worker directly (cameras_in_worker), or through this node.
-        self._worker_cameras = not executor and cfg.worker == "process" and cfg.cameras_in_worker
+        # Images go to the process worker directly (cameras_in_worker), or through this node;
+        # "auto" decides by the CPUs this process may use (runtime/config.resolve_auto).
+        cams, _, why = resolve_auto(cfg)
+        if why:
+            self.get_logger().info(why)
+        self._worker_cameras = not executor and cfg.worker == "process" and cams
         self._active = False  # commands are published only while active
         self.robot = RobotChannel(
             self, chunks_in=executor, goals=not executor,

@@ -23,7 +23,7 @@ SPEC = PolicySpec(robot_description=str(ROBOT_YAML), scripted="wave")
     ({"executor_priority": 50}, "below control_priority"),
     ({"executor_priority": 60, "control_priority": 20}, "below control_priority"),
     ({"executor_priority": 100}, "0..99"),
-    ({"executor_priority": -1}, "0..99"),
+    ({"executor_priority": -2}, "0..99"),
 ])
 def test_an_executor_priority_at_or_above_the_tick_is_refused(changes, why):
     with pytest.raises(ValueError, match=f"executor_priority.*{why}"):
@@ -67,3 +67,19 @@ def test_inference_threads_and_processes_run_at_normal_priority():
             assert os.sched_getscheduler(tid(worker)) == os.SCHED_OTHER
         finally:
             worker.close()
+
+
+def test_auto_turns_both_on_with_four_cpus_and_off_below_saying_why():
+    from xr1_policy_node.runtime.config import resolve_auto
+
+    cfg = NodeConfig()  # the defaults: cameras_in_worker "auto", executor_priority -1 (auto)
+    cams, prio, why = resolve_auto(cfg, cpus=2)
+    assert (cams, prio) == (False, 0) and "2 usable CPUs, < 4" in why
+    cams, prio, why = resolve_auto(cfg, cpus=16)
+    assert (cams, prio) == (True, 10) and "16 usable CPUs, >= 4" in why
+    # explicit values stay as given, and say nothing
+    assert resolve_auto(NodeConfig(cameras_in_worker="true", executor_priority=0), cpus=2) == (True, 0, "")
+    # auto stays below the control thread's priority
+    assert resolve_auto(NodeConfig(control_priority=5), cpus=8)[1] == 4
+    with pytest.raises(ValueError, match="cameras_in_worker.*auto, true or false"):
+        NodeConfig(cameras_in_worker="yes")

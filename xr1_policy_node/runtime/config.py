@@ -6,6 +6,7 @@ the node unsafe or meaningless, naming the field.
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass, fields
 
@@ -86,11 +87,12 @@ class NodeConfig:
     # Where inference runs: "process" (own process, images via shared memory) or "thread"
     # (same process; only for comparison in the benchmark: it holds the GIL).
     worker: str = "process"
-    # true: the process worker subscribes to the cameras itself, so images never enter the
-    # process that ticks at 100 Hz (runtime/camera_feed.py); false: the node subscribes and
+    # "true": the process worker subscribes to the cameras itself, so images never enter the
+    # process that ticks at 100 Hz (runtime/camera_feed.py); "false": the node subscribes and
     # hands the images over through shared memory (the thread worker and the fleet role always
-    # do). Off by default: see executor_priority for what both cost on a 2-core machine.
-    cameras_in_worker: bool = False
+    # do); "auto" (default): true where this process may use AUTO_MIN_CPUS or more CPUs, false
+    # below (see executor_priority for what both cost on a 2-core machine; resolve_auto).
+    cameras_in_worker: str = "auto"
     # Extra delay added after each inference [s]: emulates a slower accelerator in tests.
     inference_extra_delay_s: float = 0.0
     # CPU threads torch may use for inference (0: torch's default, one per core). 1 by default:
@@ -113,9 +115,11 @@ class NodeConfig:
     # worker, and the tick waits (a priority inversion). Node bench, 2-core machine: p99 control
     # period 10.9 ms with 10 and cameras_in_worker, 13.3 ms with neither. Off by default:
     # through the node with xr1-small on that machine (10 seeds a run) inference p50 was 112 ms
-    # with neither and 140-148 ms with either or both, as the worker lost CPU to the node. Turn
-    # both on where the worker has cores of its own. Applied only with control_priority > 0.
-    executor_priority: int = 0
+    # with neither and 140-148 ms with either or both, as the worker lost CPU to the node: on
+    # where the worker has cores of its own. -1 (default): auto, AUTO_EXECUTOR_PRIORITY where
+    # this process may use AUTO_MIN_CPUS or more CPUs, 0 below (resolve_auto). Applied only
+    # with control_priority > 0.
+    executor_priority: int = -1
     # Niceness added to the inference worker process (0..19). 0 by default: SCHED_FIFO already
     # lets the control thread preempt the worker, and a niced worker starves behind any other
     # busy process, so inference goes over budget and the node degrades (measured in the
@@ -178,8 +182,10 @@ class NodeConfig:
             raise bad("inference_extra_delay_s", "must be >= 0")
         if not 0 <= self.control_priority <= 99:
             raise bad("control_priority", "must be in 0..99 (0: normal scheduling)")
-        if not 0 <= self.executor_priority <= 99:
-            raise bad("executor_priority", "must be in 0..99 (0: normal scheduling)")
+        if self.cameras_in_worker not in ("auto", "true", "false"):
+            raise bad("cameras_in_worker", "must be auto, true or false")
+        if not -1 <= self.executor_priority <= 99:
+            raise bad("executor_priority", "must be in 0..99 (0: normal scheduling) or -1 (auto)")
         if self.control_priority and self.executor_priority >= self.control_priority:
             raise bad("executor_priority", "must be below control_priority: the tick comes first")
         if not 0 <= self.worker_nice <= 19:
@@ -245,3 +251,35 @@ def config_changes(cfg, items: list[str]) -> dict:
             raise SystemExit(f"--set {key}: expected {want.__name__}, got {value!r}")
         changes[key] = val
     return changes
+
+
+# "auto" (cameras_in_worker) and -1 (executor_priority): on where the process may use this many
+# CPUs. Below it the worker, the node and the sim share too few cores: either option took CPU
+# from the worker (inference p50 112 -> 140-148 ms on 2 cores, NodeConfig above).
+AUTO_MIN_CPUS = 4
+AUTO_EXECUTOR_PRIORITY = 10
+
+
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask: a container's or taskset's limit)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def resolve_auto(cfg: NodeConfig, cpus: int | None = None) -> tuple[bool, int, str]:
+    """(cameras in the worker, callback-thread priority, why) with "auto" / -1 decided by the
+    CPUs the process may use; explicit values are kept as given."""
+    cpus = usable_cpus() if cpus is None else cpus
+    many = cpus >= AUTO_MIN_CPUS
+    cams = many if cfg.cameras_in_worker == "auto" else cfg.cameras_in_worker == "true"
+    prio = (AUTO_EXECUTOR_PRIORITY if many else 0) if cfg.executor_priority < 0 else cfg.executor_priority
+    if cfg.control_priority and prio >= cfg.control_priority:
+        prio = max(0, cfg.control_priority - 1)
+    auto = [n for n, a in (("cameras_in_worker", cfg.cameras_in_worker == "auto"),
+                           ("executor_priority", cfg.executor_priority < 0)) if a]
+    why = (f"{', '.join(auto)} auto: {cpus} usable CPUs, {'>=' if many else '<'} {AUTO_MIN_CPUS}: "
+           f"cameras_in_worker={str(cams).lower()}, executor_priority={prio}") if auto else ""
+    return cams, prio, why
+
