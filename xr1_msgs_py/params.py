@@ -101,6 +101,8 @@ def _coerce(value: Any, tp: Any, where: str, key: str) -> Any:
             raise bad()
         return float(value)
     if tp is str:
+        if isinstance(value, bool):  # a YAML true / false where the field takes text (auto | true | false)
+            return "true" if value else "false"
         if not isinstance(value, str):
             raise bad()
         return value

@@ -83,3 +83,13 @@ def test_auto_turns_both_on_with_four_cpus_and_off_below_saying_why():
     assert resolve_auto(NodeConfig(control_priority=5), cpus=8)[1] == 4
     with pytest.raises(ValueError, match="cameras_in_worker.*auto, true or false"):
         NodeConfig(cameras_in_worker="yes")
+
+
+def test_the_switches_take_the_forms_users_type():
+    from xr1_msgs_py.params import from_dict
+    from xr1_policy_node.runtime.config import config_changes
+
+    # --set as the tests and docs write it, and a YAML true in a params file
+    assert config_changes(NodeConfig(), ["cameras_in_worker=true", "executor_priority=10"]) == {
+        "cameras_in_worker": "true", "executor_priority": 10}
+    assert from_dict(NodeConfig, {"cameras_in_worker": True}).cameras_in_worker == "true"

@@ -247,6 +247,8 @@ def config_changes(cfg, items: list[str]) -> dict:
             val = float(val)
         if want is str and val is None:
             val = ""
+        elif want is str and not isinstance(val, str):  # text as typed: auto, true, 10 ...
+            val = value
         if not isinstance(val, want):
             raise SystemExit(f"--set {key}: expected {want.__name__}, got {value!r}")
         changes[key] = val
