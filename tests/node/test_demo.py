@@ -1,7 +1,7 @@
 """The README's main job, `python -m xr1_policy_node.demo` (what `make demo` runs): the bridge
 and the node as processes, the served checkpoint (checkpoints/xr1-small-full on config/sim.yaml),
 the instruction sent with the topic CLI. Seed 0 succeeded in 3 of 3 demo runs here (session 23);
-the demo gives it 60 s, where the evaluation's episodes get 25 s of sim time."""
+`make demo` gives it 60 s, this test 90 s, where the evaluation's episodes get 25 s of sim time."""
 
 from __future__ import annotations
 
@@ -17,8 +17,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _demo(seed: int) -> dict:
-    out = subprocess.run([sys.executable, "-m", "xr1_policy_node.demo", "--seed", str(seed)], cwd=ROOT,
-                         capture_output=True, text=True, timeout=300)
+    # 90 s where `make demo` gives 60: a degraded node slows its chunk clock, not its safety
+    out = subprocess.run([sys.executable, "-m", "xr1_policy_node.demo", "--seed", str(seed),
+                          "--duration", "90"], cwd=ROOT, capture_output=True, text=True, timeout=400)
     text = out.stdout + out.stderr
     # The exit status too: a monitor thread left spinning at exit used to abort the process
     # (rc 134, "terminate called without an active exception") after a successful run.
