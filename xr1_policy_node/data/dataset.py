@@ -70,6 +70,17 @@ def resize_views(images: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return np.stack([np.asarray(Image.fromarray(im).resize((w, h), Image.BICUBIC)) for im in images])
 
 
+def episode_views(e: Episode, cfg: XR1Config) -> dict[str, np.ndarray]:
+    """One recording's views at the model's input size, after checking its dims fit the config."""
+    s, h, d = e.states.shape[1], e.actions.shape[1], e.actions.shape[2]
+    if (s, h, d) != (cfg.state_dim, cfg.chunk_size, cfg.action_dim):
+        raise DatasetError(
+            f"{e.path}: state dim {s}, horizon {h}, action dim {d}; the model config needs "
+            f"state_dim {cfg.state_dim}, chunk_size {cfg.chunk_size}, action_dim {cfg.action_dim}")
+    return {cam: resize_views(e.images[cam], input_size(cfg, *e.images[cam].shape[1:3]))
+            for cam in cfg.cameras}
+
+
 def build_arrays(demos: Demos, cfg: XR1Config) -> SampleArrays:
     """Arrays of episodes already in memory (small sets; see `arrays_from_bags` for many)."""
     builder = _Builder(cfg)
@@ -113,15 +124,8 @@ class _Builder:
         return len(self.instructions)
 
     def add(self, e: Episode) -> None:
-        cfg = self.cfg
-        s, h, d = e.states.shape[1], e.actions.shape[1], e.actions.shape[2]
-        if (s, h, d) != (cfg.state_dim, cfg.chunk_size, cfg.action_dim):
-            raise DatasetError(
-                f"{e.path}: state dim {s}, horizon {h}, action dim {d}; the model config needs "
-                f"state_dim {cfg.state_dim}, chunk_size {cfg.chunk_size}, action_dim {cfg.action_dim}")
-        for cam in cfg.cameras:
-            size = input_size(cfg, *e.images[cam].shape[1:3])
-            self.images[cam].append(resize_views(e.images[cam], size))
+        for cam, im in episode_views(e, self.cfg).items():
+            self.images[cam].append(im)
         self.states.append(e.states)
         self.actions.append(e.actions)
         self.committed.append(np.full(e.actions.shape, np.nan, np.float32) if e.committed is None
@@ -184,14 +188,7 @@ class CacheWriter:
 
     def add(self, e: Episode) -> None:
         """One recording, checked against the model config and resized to its input size."""
-        cfg = self.cfg
-        s, h, d = e.states.shape[1], e.actions.shape[1], e.actions.shape[2]
-        if (s, h, d) != (cfg.state_dim, cfg.chunk_size, cfg.action_dim):
-            raise DatasetError(
-                f"{e.path}: state dim {s}, horizon {h}, action dim {d}; the model config needs "
-                f"state_dim {cfg.state_dim}, chunk_size {cfg.chunk_size}, action_dim {cfg.action_dim}")
-        images = {cam: resize_views(e.images[cam], input_size(cfg, *e.images[cam].shape[1:3]))
-                  for cam in cfg.cameras}
+        images = episode_views(e, self.cfg)
         committed = (np.full(e.actions.shape, np.nan, np.float32) if e.committed is None
                      else e.committed)
         self.add_arrays(images, e.states, e.actions, committed, e.action_mask, e.instruction,
