@@ -60,9 +60,10 @@ def _rtf_threaded(sim: SimCore, seconds: float, rate: float) -> tuple[float, int
     return rtf, thread.frames, thread.dropped
 
 
-def _render_ms(sim: SimCore, width: int, height: int, frames: int) -> tuple[float, float]:
+def _render_ms(sim: SimCore, width: int, height: int, frames: int,
+               msaa_samples: int | None = None) -> tuple[float, float]:
     """(ms per single-camera frame, ms per three-camera set)."""
-    renderer = CameraRenderer(sim.model, width, height, CAMERAS)
+    renderer = CameraRenderer(sim.model, width, height, CAMERAS, msaa_samples)
     snap = sim.snapshot()
     renderer.render(snap)  # warm up (GL buffers)
     t0 = time.perf_counter()
@@ -102,6 +103,15 @@ def run() -> dict:
     for w, h in ((224, 224), (640, 480)):
         print(f"  render {w}x{h}: {res[f'render_ms_per_frame_{w}x{h}']:.2f} ms/frame, "
               f"{res[f'render_ms_3cams_{w}x{h}']:.2f} ms per 3 cameras")
+    # The node tests' bridges render without multisampling (camera_msaa_samples 0); the shipped
+    # policies saw the default 4. Both measured here, each in its own renderer.
+    for samples in (4, 0):
+        _, three = _render_ms(sim, 224, 224, 30, samples)
+        res[f"render_ms_3cams_224_msaa{samples}"] = three
+    msaa = res["render_ms_3cams_224_msaa4"] / res["render_ms_3cams_224_msaa0"]
+    res["render_ratio_msaa4_vs_msaa0"] = msaa
+    print(f"  3 cams 224x224: msaa 4 {res['render_ms_3cams_224_msaa4']:.2f} ms, msaa 0 "
+          f"{res['render_ms_3cams_224_msaa0']:.2f} ms ({msaa:.2f}x)")
     ratio = res["render_ms_per_frame_640x480"] / res["render_ms_per_frame_224x224"]
     res["render_ratio_640x480_vs_224"] = ratio
     print(f"  640x480 / 224x224 render time: {ratio:.2f}x")

@@ -37,6 +37,9 @@ class SimConfig:
     camera_rate_hz: float = 15.0  # per camera, sim time
     camera_width: int = 224
     camera_height: int = 224
+    # offscreen multisampling (anti-aliasing) samples; 4 is MuJoCo's default and what the
+    # shipped policies saw; 0 renders 2.5x cheaper in software GL (the node tests use it)
+    camera_msaa_samples: int = 4
 
     # --- robot model, TF, odometry, camera info (sim_bridge/robot_state.py) ---
     robot_state_enabled: bool = True  # publish robot_description, /tf, /tf_static, odom and each camera_info
@@ -102,6 +105,8 @@ class SimConfig:
                 raise ValueError(f"sim config: {name} must be a positive finite number, got {value}")
         if not (math.isfinite(self.speed) and self.speed >= 0):
             raise ValueError(f"sim config: speed must be >= 0 (0 = as fast as possible), got {self.speed}")
+        if self.camera_msaa_samples < 0:
+            raise ValueError("sim config: camera_msaa_samples must be >= 0")
         if self.camera_width <= 0 or self.camera_height <= 0:
             raise ValueError("sim config: camera_width and camera_height must be positive")
         if self.cube_x_min > self.cube_x_max or self.cube_y_min > self.cube_y_max:

@@ -92,7 +92,7 @@ class SimBridgeNode(Node):
                                for k, t in topics.items()}
             self.renderer = RenderThread(
                 self.sim.model, cfg.camera_width, cfg.camera_height,
-                CAMERAS, self._publish_images)
+                CAMERAS, self._publish_images, cfg.camera_msaa_samples)
             self.renderer.start()
 
         self.create_subscription(JointTrajectory, cfg.trajectory_topic, self._on_trajectory,

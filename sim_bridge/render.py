@@ -22,13 +22,19 @@ class CameraRenderer:
     """Renders named cameras of a model from snapshots; use from one thread only."""
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int,
-                 cameras: Mapping[str, str]) -> None:
+                 cameras: Mapping[str, str], msaa_samples: int | None = None) -> None:
         for key, cam in cameras.items():
             if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, cam) < 0:
                 raise ValueError(f"scene has no camera '{cam}' (for {key})")
         # the offscreen buffer must hold the image; the scene default is 640x480
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        # Multisampling is most of a software (llvmpipe) render: 4 samples cost 2.5x none.
+        # None keeps the scene's own setting, which the shipped policies were trained on.
+        if msaa_samples is not None:
+            if msaa_samples < 0:
+                raise ValueError(f"msaa_samples must be >= 0, got {msaa_samples}")
+            model.vis.quality.offsamples = msaa_samples
         self.model = model
         self.cameras = dict(cameras)
         self.data = mujoco.MjData(model)
@@ -61,8 +67,9 @@ class RenderThread:
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int,
                  cameras: Mapping[str, str],
-                 sink: Callable[[Snapshot, dict[str, np.ndarray]], None]) -> None:
-        self._args = (model, width, height, dict(cameras))
+                 sink: Callable[[Snapshot, dict[str, np.ndarray]], None],
+                 msaa_samples: int | None = None) -> None:
+        self._args = (model, width, height, dict(cameras), msaa_samples)
         self._sink = sink
         self._cond = threading.Condition()
         self._pending: Snapshot | None = None

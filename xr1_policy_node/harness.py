@@ -21,6 +21,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def with_ros_params(args: list[str], **params: object) -> list[str]:
+    """`args` with `-p name:=value` for each param, inside its `--ros-args` section (added when
+    absent), so they reach the node's parameters whatever other ROS arguments it has."""
+    ps = [x for k, v in params.items() for x in ("-p", f"{k}:={v}")]
+    return [*args, *ps] if "--ros-args" in args else [*args, "--ros-args", *ps]
+
+
 def _with_parent_death_signal(args: list[str]) -> list[str]:
     """Prefix util-linux's setpriv (it sets PR_SET_PDEATHSIG, then execs: same pid), where it
     exists. Not preexec_fn: that is unsafe in a process with threads (rclpy spins in one)."""

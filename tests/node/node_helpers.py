@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from xr1_policy_node.harness import Child, SpinningNode
+from xr1_policy_node.harness import Child, SpinningNode, with_ros_params
 
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
@@ -24,7 +24,9 @@ Proc = Child
 
 
 def bridge_args(*extra: str) -> list[str]:
-    return [PY, "-m", "sim_bridge", "--config", "config/sim.yaml", *extra]
+    # No anti-aliasing: a third of the bridge's CPU; these tests serve no trained policy.
+    return with_ros_params([PY, "-m", "sim_bridge", "--config", "config/sim.yaml", *extra],
+                           camera_msaa_samples=0)
 
 
 def node_args(*extra: str) -> list[str]:

@@ -24,6 +24,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from sim_bridge.node import LATCHED_QOS
 from xr1_msgs_py import CLOCK_QOS, COMMAND_QOS, SENSOR_QOS, stamp_to_sec
+from xr1_policy_node.harness import with_ros_params
 
 REPO = Path(__file__).resolve().parents[2]
 CAMERA_TOPICS = {"ego": "/camera/ego/image_raw", "left_wrist": "/camera/left_wrist/image_raw",
@@ -33,7 +34,8 @@ CAMERA_TOPICS = {"ego": "/camera/ego/image_raw", "left_wrist": "/camera/left_wri
 def start_bridge(*args: str) -> subprocess.Popen:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.Popen(
-        [sys.executable, "-m", "sim_bridge", "--config", "config/sim.yaml", *args],
+        with_ros_params([sys.executable, "-m", "sim_bridge", "--config", "config/sim.yaml", *args],
+                        camera_msaa_samples=0),  # cheaper renders; no trained policy looks
         cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 

@@ -99,7 +99,8 @@ class DemoRecorder:
             raise ValueError(f"expert must be one of {sorted(experts)}, got {self.opt.expert!r}")
         self.expert = experts[self.opt.expert](self.sim)
         self.ik = ChunkSolver(self.expert.codec.desc)  # the IK the policy node runs
-        self.renderer = CameraRenderer(self.sim.model, cfg.camera_width, cfg.camera_height, CAMERAS)
+        self.renderer = CameraRenderer(self.sim.model, cfg.camera_width, cfg.camera_height, CAMERAS,
+                                       cfg.camera_msaa_samples)
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.pub_node = rclpy.create_node("xr1_demo_driver", context=self.ctx)

@@ -64,7 +64,8 @@ def _scenes(sim_config: str, seeds, phases=("start",), settle_steps: int = 50):
         # A scene is drawn from (seed, episode number): a fresh sim per phase numbers the
         # seeds' episodes 1, 2, ... in every phase, as eval and eval.lockstep do.
         sim = SimCore(cfg)
-        renderer = CameraRenderer(sim.model, cfg.camera_width, cfg.camera_height, dict(CAMERAS))
+        renderer = CameraRenderer(sim.model, cfg.camera_width, cfg.camera_height, dict(CAMERAS),
+                                  cfg.camera_msaa_samples)
         expert = MarkovExpert(sim)
         try:
             for seed in seeds:

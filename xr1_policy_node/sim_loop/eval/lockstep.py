@@ -122,7 +122,7 @@ def evaluate(opt: LockstepOptions, progress=print) -> list[LockstepOutcome]:
     if tuple(sim.index.joint_order) != tuple(desc.joint_order):
         raise ValueError("sim and robot description disagree on the joint order")
     renderer = CameraRenderer(sim.model, sim_cfg.camera_width, sim_cfg.camera_height,
-                              dict(CAMERAS))
+                              dict(CAMERAS), sim_cfg.camera_msaa_samples)
     names = list(sim.index.position_joints)
     pidx = desc.indices(tuple(names))
     outcomes = []
