@@ -83,6 +83,9 @@ CASES = (  # name, instruction sent, node params
     # The default: the node receives the images and copies them to the worker; its executor
     # thread (every callback) at normal priority.
     ("process_worker", True, ()),
+    # The same without the plan topics (xr1/plan/*, xr1/executed/*; published by default by a
+    # thread of their own): what plan publishing costs the control period.
+    ("process_no_plans", True, ("publish_plans=false",)),
     # The worker subscribes to the cameras itself: no image enters the control process.
     ("cameras_in_worker", True, ("cameras_in_worker=true",)),
     # The callback thread SCHED_FIFO below the control thread: the OS no longer preempts it

@@ -33,5 +33,7 @@ xr1_policy_node:
     status_rate_hz: 5.0
     worker_start_timeout_s: 120.0
     inference_timeout_s: 10.0
+    publish_plans: true          # xr1/plan/*, xr1/executed/* for RViz / Foxglove (off the control thread)
+    plan_frame_id: "base_link"   # the base frame as TF names it (bridge frame_prefix + base_link)
     command_lead_s: 0.02
     latency_window: 200

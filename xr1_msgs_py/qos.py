@@ -43,6 +43,8 @@ CHUNK_QOS = _profile(ReliabilityPolicy.RELIABLE, 10)
 # /xr1/status and /diagnostics.
 STATUS_QOS = _profile(ReliabilityPolicy.RELIABLE, 10)
 DIAGNOSTICS_QOS = _profile(ReliabilityPolicy.RELIABLE, 10)
+# Plans and executed paths (RViz's Path / MarkerArray displays subscribe reliable by default).
+PLAN_QOS = _profile(ReliabilityPolicy.RELIABLE, 10)
 # /clock: as rclpy's TimeSource subscribes it (best effort, keep last 1).
 CLOCK_QOS = _profile(ReliabilityPolicy.BEST_EFFORT, 1)
 
@@ -66,6 +68,9 @@ QOS_BY_TOPIC: dict[str, QoSProfile] = {
     topics.CMD_VEL: COMMAND_QOS,
     topics.ACTION_CHUNK: CHUNK_QOS,
     topics.STATUS: STATUS_QOS,
+    **{t: PLAN_QOS for t in topics.PLAN_PATHS.values()},
+    topics.PLAN_MARKERS: PLAN_QOS,
+    **{t: PLAN_QOS for t in topics.EXECUTED_PATHS.values()},
     topics.DIAGNOSTICS: DIAGNOSTICS_QOS,
     topics.CLOCK: CLOCK_QOS,
     topics.ROBOT_DESCRIPTION: LATCHED_QOS,

@@ -53,6 +53,11 @@ JOINT_TRAJECTORY = "joint_trajectory_controller/joint_trajectory"
 CMD_VEL = "cmd_vel"
 ACTION_CHUNK = "xr1/action_chunk"
 STATUS = "xr1/status"
+# What the node plans and did, for RViz / Foxglove (xr1_msgs_py/plan.py): per arm the planned
+# EE path of each chunk it starts, the plan as markers, the EE path of the last seconds.
+PLAN_PATHS: dict[str, str] = {"left": "xr1/plan/left", "right": "xr1/plan/right"}
+PLAN_MARKERS = "xr1/plan/markers"
+EXECUTED_PATHS: dict[str, str] = {"left": "xr1/executed/left", "right": "xr1/executed/right"}
 DIAGNOSTICS = "/diagnostics"  # global
 CLOCK = "/clock"  # global
 # The robot's model, TF, odometry and camera info: what a robot runs beside its drivers
@@ -83,6 +88,9 @@ TYPES: dict[str, str] = {
     CMD_VEL: "geometry_msgs/msg/Twist",
     ACTION_CHUNK: "xr1_msgs/msg/ActionChunk",
     STATUS: "xr1_msgs/msg/PolicyStatus",
+    **{t: "nav_msgs/msg/Path" for t in PLAN_PATHS.values()},
+    PLAN_MARKERS: "visualization_msgs/msg/MarkerArray",
+    **{t: "nav_msgs/msg/Path" for t in EXECUTED_PATHS.values()},
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
     CLOCK: "rosgraph_msgs/msg/Clock",
     ROBOT_DESCRIPTION: "std_msgs/msg/String",

@@ -25,6 +25,7 @@ from xr1_msgs_py import qos, topics
 from xr1_msgs_py.command import trajectory_msg, twist_msg
 from xr1_msgs_py.diagnostics import diagnostics_msg
 from xr1_policy_node.node_base import LIVE_PARAMETERS, NODE_NAME, ServingNode, make_supervisor
+from xr1_policy_node.plan_publisher import PlanPublisher
 from xr1_policy_node.robot_channel import RobotChannel
 from xr1_policy_node.runtime.config import NodeConfig, resolve_auto
 from xr1_policy_node.runtime.control_thread import ControlThread
@@ -75,6 +76,9 @@ class PolicyNode(ServingNode):
             self._chunk_queue: deque = deque()
             self._chunk_gc = self.create_guard_condition(
                 lambda: self.robot.publish_chunks(self._drain()), callback_group=status)
+        # Plans and executed paths for RViz / Foxglove, sent by a thread of their own.
+        self._plans = (PlanPublisher(self, desc, cfg.plan_frame_id)
+                       if cfg.publish_plans and cfg.role != "inference" else None)
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                                qos.DIAGNOSTICS_QOS)
         self._control_thread: ControlThread | None = None
@@ -157,6 +161,8 @@ class PolicyNode(ServingNode):
         self._active = False
         self.robot.close_goals()
         self._close_worker()
+        if self._plans is not None:
+            self._plans.close()
 
     def _stop_ticking(self) -> None:
         if self._control_thread is not None:
@@ -188,6 +194,8 @@ class PolicyNode(ServingNode):
                 return
             cmd = self.ctl.tick(now)
             chunks = self.ctl.take_published()
+            if self._plans is not None:
+                self._plans.watch(self.ctl, now)  # queues a reference: never blocks
         if cmd is not None:
             self._publish_command(cmd)
         if chunks:

@@ -28,6 +28,8 @@ DEFAULT_TOPICS = [
     topics.CAMERA_EGO, topics.CAMERA_LEFT_WRIST, topics.CAMERA_RIGHT_WRIST, topics.JOINT_STATES,
     topics.INSTRUCTION, topics.ESTOP, topics.ACTION_CHUNK, topics.JOINT_TRAJECTORY,
     topics.CMD_VEL, topics.STATUS, topics.DIAGNOSTICS, *ROBOT_STATE_TOPICS,
+    # What the node planned and what the arms did (plan_publisher.py), for RViz / Foxglove.
+    *topics.PLAN_PATHS.values(), topics.PLAN_MARKERS, *topics.EXECUTED_PATHS.values(),
 ]
 
 

@@ -141,6 +141,14 @@ class NodeConfig:
     # Publish the base command as geometry_msgs/TwistStamped (stamped like the trajectory,
     # frame base_link), as Jazzy's ros2_controllers mobile bases take it, instead of Twist.
     cmd_vel_stamped: bool = False
+    # Publish each chunk's planned EE paths (xr1/plan/left|right, xr1/plan/markers) and the
+    # EE paths of the last seconds (xr1/executed/left|right) for RViz / Foxglove, built and
+    # sent by a thread of their own, off the control thread (plan_publisher.py). Roles that
+    # drive the robot only.
+    publish_plans: bool = True
+    # Frame id of the planned and executed paths: the robot's base frame as the TF publisher
+    # names it (with the bridge's frame_prefix, e.g. robot1/base_link).
+    plan_frame_id: str = "base_link"
     # Lead time of each single-point JointTrajectory command [s] (time_from_start).
     command_lead_s: float = 0.02
     # Samples kept for latency percentiles.

@@ -113,6 +113,10 @@ class ObservationBuffer:
     def latest_q(self) -> np.ndarray | None:
         return None if self._state is None else self._state.value
 
+    def latest_state(self) -> tuple[np.ndarray, float] | None:
+        """The latest joint positions and their stamp [s] (None before the first)."""
+        return None if self._state is None else (self._state.value, self._state.stamp)
+
     def state_received(self) -> float:
         """Receive time of the latest joint state (-inf before the first)."""
         return -math.inf if self._state is None else self._state.received
