@@ -4,8 +4,14 @@ Fine-tunes a policy on demonstration bags: from a random init of a preset (`xr1-
 model preset whose state/action dims fit the robot) or from a checkpoint directory (a user's
 real one). Norm stats are computed from the training episodes and stored with every saved
 checkpoint. Re-running the same command in the same --out resumes from `DIR/last`.
-Outputs: DIR/last (resumable checkpoint), DIR/loss.png, DIR/history.json, and --export DIR
-(the plain policy checkpoint, loadable by `Policy.from_checkpoint` and the node).
+Outputs: DIR/last (resumable checkpoint), DIR/loss.png, DIR/history.json, DIR/tensorboard/
+(scalars), and --export DIR (the plain policy checkpoint, loadable by `Policy.from_checkpoint`
+and the node).
+
+Many processes: `torchrun --nproc_per_node N -m xr1_policy_node.train ...` (DDP, or --shard
+fsdp). --batch-size is the global batch, cut into N x --grad-accum equal micro-batches; the
+losses do not depend on N for a given micro-batch size (docs/TRAINING.md). Rank 0 prepares the
+data cache and the init checkpoint and writes every checkpoint; the others wait for it.
 """
 
 from __future__ import annotations
@@ -19,6 +25,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from .distributed import (
+    DEFAULT_TIMEOUT_S,
+    RankFailed,
+    announce_sigterm,
+    close_world,
+    init_world,
+)
 
 POLICY_FILES = ("config.json", "model.safetensors", "norm_stats.safetensors", "tokenizer.json",
                 "tokenizer_config.json")
@@ -178,8 +192,40 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--loss", choices=("paper", "release"), default=None,
                    help="the paper's flow MSE or the release's weighted MSE + FFT-over-time terms "
                         "(XR1Config.loss; default: the init checkpoint's)")
+    p.add_argument("--grad-accum", type=int, default=1, metavar="K",
+                   help="micro-batches per process per step: --batch-size is the global batch, "
+                        "cut into processes x K micro-batches of equal size")
+    p.add_argument("--shard", choices=("ddp", "fsdp"), default="ddp",
+                   help="under torchrun: DDP (a whole model per process) or FSDP (weights, "
+                        "gradients and AdamW moments split over processes)")
+    p.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto",
+                   help="bf16: mixed precision with fp32 master weights (auto: bf16 on a GPU, "
+                        "fp32 on the CPU)")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
+                   help="where each process trains (auto: its GPU, LOCAL_RANK, if there is one)")
+    p.add_argument("--dist-timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
+                   help="under torchrun: a step's collective that waits this long on another "
+                        "rank ends the run")
     args = p.parse_args(argv)
 
+    world = init_world(args.dist_timeout, args.device)
+    if not world.grouped:
+        return _train(args, world)
+    who = f"[train rank {world.rank} of {world.size}]"
+    announce_sigterm(world)
+    try:
+        return _train(args, world)
+    except RankFailed as e:
+        print(f"{who} {e}", file=sys.stderr, flush=True)
+        return 1
+    except Exception as e:
+        print(f"{who} failed: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
+        raise
+    finally:
+        close_world(world)
+
+
+def _train(args: argparse.Namespace, world) -> int:
     from xr1_policy_node.data.dataset import norm_stats
 
     from .loop import FineTuner, TrainOptions
@@ -187,7 +233,11 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     cfg, make_init = _config_for(args.init, args.seed, out, args.tokenizer, args.image_side)
-    arrays = load_data(args, cfg)
+    # rank 0 builds the cache first; the others then find it
+    arrays = load_data(args, cfg) if world.main else None
+    world.wait_for_main()
+    if arrays is None:
+        arrays = load_data(args, cfg)
     episodes = np.arange(len(arrays.instructions))
     n_val = min(args.val_episodes, max(0, len(episodes) - 1))
     val_eps, train_eps = episodes[len(episodes) - n_val:], episodes[: len(episodes) - n_val]
@@ -198,7 +248,10 @@ def main(argv: list[str] | None = None) -> int:
         norm = load_norm_stats(args.init, cfg)
     else:
         norm = norm_stats(arrays.states[train_idx], arrays.actions[train_idx])
-    init = out / "init" if (out / "init" / "config.json").is_file() else make_init(arrays.instructions)
+    if world.main:
+        init = out / "init" if (out / "init" / "config.json").is_file() else make_init(arrays.instructions)
+    else:  # what rank 0 made (it has finished before the others got here)
+        init = out / "init" if (out / "init" / "config.json").is_file() else Path(args.init)
     overrides = {k: v for k, v in (("prefix_prob", 0.0 if args.no_prefix else None),
                                    ("prefix_noise_std", args.prefix_noise),
                                    ("tau_grid_prob", args.tau_grid),
@@ -210,17 +263,28 @@ def main(argv: list[str] | None = None) -> int:
                                    ("view_qa_target", args.view_qa_target),
                                    ("loss", args.loss)) if v is not None}
     if overrides:
-        init = _with_config(init, out / "init_overrides", **overrides)
+        init = (_with_config(init, out / "init_overrides", **overrides) if world.main
+                else out / "init_overrides")
+    world.wait_for_main()
+    device_type = world.device.split(":")[0]
+    precision = args.precision if args.precision != "auto" else (
+        "bf16" if device_type == "cuda" else "fp32")
     opt = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr, warmup=args.warmup,
                        seed=args.seed, ckpt_every=args.ckpt_every, val_every=args.val_every,
                        max_minutes=args.max_minutes, threads=args.threads,
                        keep_every=args.keep_every, early_frames=args.early_frames,
-                       early_weight=args.early_weight, freeze_embeddings=args.freeze_embeddings)
-    tuner = FineTuner(init, arrays, train_idx, val_idx, norm, out, opt)
+                       early_weight=args.early_weight, freeze_embeddings=args.freeze_embeddings,
+                       grad_accum=args.grad_accum, shard=args.shard if world.grouped else "none",
+                       precision=precision)
+    tuner = FineTuner(init, arrays, train_idx, val_idx, norm, out, opt, world)
+    if not world.main:
+        tuner.run(progress=False)
+        return 0
     print(f"[train] {len(train_idx)} train / {len(val_idx)} val samples; model {tuner.model.cfg.name}, "
           f"{sum(t.numel() for t in tuner.model.parameters()):,} parameters; "
-          f"prefix training p={tuner.model.cfg.prefix_prob} up to {tuner.model.cfg.max_prefix}",
-          flush=True)
+          f"prefix training p={tuner.model.cfg.prefix_prob} up to {tuner.model.cfg.max_prefix}; "
+          f"{world.size} process(es) on {world.device}, {tuner.engine.shard}, {precision}, "
+          f"micro-batches of {tuner.plan.micro}", flush=True)
     last = tuner.run()
     tuner.write_report()
     final = tuner.history[-1] if tuner.history else {}

@@ -1,4 +1,4 @@
-"""Resumable training state: optimizer moments and every RNG, as safetensors + JSON (no pickle).
+"""Resumable training state: optimizer moments, step and history, as safetensors + JSON (no pickle).
 
 A training directory holds `last/` (a loadable policy checkpoint plus `optimizer.safetensors`
 and `train_state.json`). It is replaced atomically: written to `last.tmp/`, then swapped in by
@@ -43,25 +43,29 @@ def load_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor],
     opt.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
 
 
-def save_train_state(directory: Path, opt: torch.optim.Optimizer, trainer_gen: torch.Generator,
-                     sampler: np.random.Generator, info: dict) -> None:
-    tensors, meta = optimizer_tensors(opt)
+def save_train_state(directory: Path, optimizer: tuple[dict[str, torch.Tensor], dict],
+                     trainer_gen: torch.Generator, info: dict) -> None:
+    """optimizer: (tensors, meta) of `optimizer_tensors` (gathered first when sharded)."""
+    tensors, meta = optimizer
+    tensors = dict(tensors)
     tensors["rng.trainer"] = trainer_gen.get_state()
     tensors["rng.torch"] = torch.get_rng_state()
     save_file(tensors, str(directory / OPTIMIZER_FILE))
-    doc = {"optimizer": meta, "sampler": sampler.bit_generator.state, **info}
+    doc = {"optimizer": meta, **info}
     (directory / STATE_FILE).write_text(json.dumps(doc, indent=1, default=_json_default))
 
 
-def load_train_state(directory: Path, opt: torch.optim.Optimizer, trainer_gen: torch.Generator,
-                     sampler: np.random.Generator) -> dict:
+def read_train_state(directory: Path) -> tuple[dict[str, torch.Tensor], dict]:
+    """(optimizer tensors, train_state.json): the step, options, history, batch plan, and the
+    optimizer's meta under "optimizer". The RNG states are dropped: every draw of a step is
+    seeded from (seed, step) (global_batch.py); directories written before that also hold
+    the single-process sampler's state, unused now."""
     tensors = load_file(str(directory / OPTIMIZER_FILE))
     doc = json.loads((directory / STATE_FILE).read_text())
-    trainer_gen.set_state(tensors.pop("rng.trainer"))
-    torch.set_rng_state(tensors.pop("rng.torch"))
-    load_optimizer(opt, tensors, doc.pop("optimizer"))
-    sampler.bit_generator.state = doc.pop("sampler")
-    return doc
+    tensors.pop("rng.trainer", None)
+    tensors.pop("rng.torch", None)
+    doc.pop("sampler", None)
+    return tensors, doc
 
 
 def _json_default(x: object) -> object:

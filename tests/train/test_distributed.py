@@ -1,0 +1,238 @@
+"""Training over several processes: torchrun, gloo on the CPU, the tiny xr1-small config.
+
+  * 2 processes x 1 micro-batch and 1 process x 2 micro-batches (the same global batch) give
+    the same per-step losses and weights, within TOL (float32: only the order in which the
+    gradients are summed differs);
+  * a 2-process run killed with SIGKILL mid-run resumes, on 2 processes or on 1, to what the
+    uninterrupted run computed; a resume that would change the micro-batch size is refused;
+  * a rank whose step raises (a NaN in its samples) or that dies (SIGKILL) ends every rank
+    with a nonzero exit and a message naming the failure, well within the group's timeout,
+    and the last checkpoint stays loadable.
+The 2-process runs of the same script start together (one wait for the imports).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from dist_worker import INSTRUCTIONS, options, split, synthetic
+from safetensors.torch import load_file
+
+from xr1_policy_node.data.dataset import norm_stats
+from xr1_policy_node.model.checkpoint import load_checkpoint
+from xr1_policy_node.train.loop import FineTuner
+from xr1_policy_node.train.preset import init_small_checkpoint
+from xr1_policy_node.train.state import read_train_state
+
+WORKER = Path(__file__).with_name("dist_worker.py")
+STEPS, BATCH = 6, 4
+TIMEOUT_S = 20.0  # the workers' process-group timeout
+TOL = 1e-5  # relative, on every loss term and weight; measured: 3e-7 (see test)
+LAUNCH_S = 240  # a torchrun run's wall limit here (2 shared cores: imports take 15 s loaded)
+
+
+def _env() -> dict:
+    return {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
+
+
+def _torchrun(init: Path, out: Path, *extra: str, nproc: int = 2) -> subprocess.Popen:
+    """torchrun of the worker, its output (both ranks and the launcher's) in out.log."""
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone",
+           f"--nproc_per_node={nproc}", str(WORKER), "--init", str(init), "--out", str(out),
+           "--steps", str(STEPS), "--batch-size", str(BATCH), "--timeout", str(TIMEOUT_S), *extra]
+    with open(out.with_suffix(".log"), "w") as log:
+        return subprocess.Popen(cmd, env=_env(), stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+
+
+def _log(proc: subprocess.Popen) -> str:
+    return Path(proc.args[proc.args.index("--out") + 1]).with_suffix(".log").read_text()
+
+
+def _finish(*procs: subprocess.Popen) -> list[tuple[int, str, float]]:
+    """Wait for every run: (exit code, output, time.time() when it exited) each."""
+    ended: dict[int, float] = {}
+    deadline = time.monotonic() + LAUNCH_S
+    while len(ended) < len(procs):
+        for i, p in enumerate(procs):
+            if i not in ended and p.poll() is not None:
+                ended[i] = time.time()
+        if time.monotonic() > deadline:
+            for i, p in enumerate(procs):
+                if i not in ended:
+                    os.killpg(p.pid, signal.SIGKILL)
+                    p.wait()
+                    pytest.fail(f"torchrun ran past {LAUNCH_S} s (a hang):\n{_log(p)[-3000:]}")
+        time.sleep(0.05)
+    return [(p.returncode, _log(p), ended[i]) for i, p in enumerate(procs)]
+
+
+def _history(out: Path) -> list[dict]:
+    return json.loads((out / "last" / "train_state.json").read_text())["history"]
+
+
+def _step_of(out: Path) -> int:
+    try:
+        return int(json.loads((out / "last" / "train_state.json").read_text())["step"])
+    except (OSError, ValueError, KeyError):
+        return 0
+
+
+def _rel(a: float, b: float) -> float:
+    return abs(a - b) / max(abs(a), abs(b), 1e-12)
+
+
+def _max_loss_diff(ha: list[dict], hb: list[dict]) -> float:
+    assert [h["step"] for h in ha] == [h["step"] for h in hb]
+    assert [sorted(h) for h in ha] == [sorted(h) for h in hb]
+    return max(_rel(a[k], b[k]) for a, b in zip(ha, hb, strict=True) for k in a if k != "step")
+
+
+def _max_weight_diff(a: Path, b: Path) -> float:
+    wa, wb = load_file(str(a / "last" / "model.safetensors")), load_file(str(b / "last" / "model.safetensors"))
+    assert wa.keys() == wb.keys()
+    return max(float((wa[k] - wb[k]).abs().max() / wa[k].abs().max().clamp_min(1e-12)) for k in wa)
+
+
+def _one_process(init: Path, out: Path, grad_accum: int, steps: int = STEPS) -> FineTuner:
+    """The same training as a worker's, in this process (world size 1, no process group)."""
+    args = type("Args", (), {"steps": steps, "batch_size": BATCH, "grad_accum": grad_accum,
+                             "ckpt_every": 2, "seed": 0, "shard": "none"})()
+    arrays = synthetic()
+    train_idx, val_idx = split(arrays)
+    norm = norm_stats(arrays.states[train_idx], arrays.actions[train_idx])
+    return FineTuner(init, arrays, train_idx, val_idx, norm, out, options(args))
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Every 2-process run, started at once: uninterrupted, killed mid-run, a rank that raises,
+    a rank that dies. Returns their directories and (exit code, output, exit time)."""
+    torch.set_num_threads(1)
+    root = tmp_path_factory.mktemp("dist")
+    init = init_small_checkpoint(root / "init", seed=3, instructions=list(INSTRUCTIONS),
+                                 tokenizer="words")
+    dirs = {name: root / name for name in ("whole", "killed", "raises", "dies")}
+    for d in dirs.values():
+        d.mkdir()
+    procs = {"whole": _torchrun(init, dirs["whole"]),
+             "killed": _torchrun(init, dirs["killed"], "--pause-after", "3"),
+             "raises": _torchrun(init, dirs["raises"], "--poison-step", "3"),
+             "dies": _torchrun(init, dirs["dies"], "--die-after", "3")}
+    # the killed run: SIGKILL to torchrun and both ranks once both have done step 3 (step 2
+    # checkpointed, step 3 not)
+    deadline = time.monotonic() + LAUNCH_S
+    while _log(procs["killed"]).count("paused after step 3") < 2:
+        assert procs["killed"].poll() is None, _log(procs["killed"])[-3000:]
+        assert time.monotonic() < deadline, "the run to kill never reached step 3"
+        time.sleep(0.1)
+    os.killpg(procs["killed"].pid, signal.SIGKILL)
+    done = dict(zip(procs, _finish(*procs.values()), strict=True))
+    return init, dirs, done
+
+
+def test_two_processes_compute_the_losses_of_one(runs, tmp_path):
+    init, dirs, done = runs
+    rc, out, _ = done["whole"]
+    assert rc == 0, out[-3000:]
+    one = _one_process(init, tmp_path / "one", grad_accum=2)  # 1 process x 2 micro-batches of 2
+    one.run(progress=False)
+    loss_diff = _max_loss_diff(_history(dirs["whole"]), one.history)
+    weight_diff = _max_weight_diff(dirs["whole"], tmp_path / "one")
+    print(f"1 vs 2 processes, {STEPS} steps: max relative loss difference {loss_diff:.2e}, "
+          f"weights {weight_diff:.2e}")
+    assert loss_diff <= TOL and weight_diff <= TOL
+    # the micro-batch is what the losses depend on: 1 x 4 draws other noise (the test can fail)
+    other = _one_process(init, tmp_path / "other", grad_accum=1, steps=1)
+    other.run(progress=False)
+    assert _rel(other.history[0]["total"], one.history[0]["total"]) > 100 * TOL
+
+
+def test_a_killed_run_resumes_on_two_processes_or_on_one(runs, tmp_path):
+    init, dirs, done = runs
+    killed, whole = dirs["killed"], _history(dirs["whole"])
+    assert done["killed"][0] == -signal.SIGKILL
+    at = _step_of(killed)
+    assert at == 2  # the last checkpoint before the kill
+    on_one = tmp_path / "on_one"
+    shutil.copytree(killed, on_one)
+
+    rc, out, _ = _finish(_torchrun(init, killed))[0]  # resumed on 2 processes
+    assert rc == 0, out[-3000:]
+    assert f"resumed from {killed / 'last'} at step {at}" in out
+    assert _history(killed) == whole  # the same process count: bit for bit
+    for name in ("model.safetensors", "optimizer.safetensors"):
+        a, b = load_file(str(killed / "last" / name)), load_file(str(dirs["whole"] / "last" / name))
+        assert all(torch.equal(a[k], b[k]) for k in a), name
+
+    with pytest.raises(ValueError, match=r"micro-batches of 2 samples .* use --grad-accum 2"):
+        _one_process(init, on_one, grad_accum=1)  # 1 x 4 would change what the run computes
+    one = _one_process(init, on_one, grad_accum=2)
+    assert one.step == at
+    one.run(progress=False)
+    assert one.history[:at] == whole[:at]
+    assert _max_loss_diff(one.history, whole) <= TOL
+    assert _max_weight_diff(on_one, dirs["whole"]) <= TOL
+
+
+def _stamps(out: str) -> dict[int, float]:
+    return {int(r): float(t) for r, t in re.findall(r"rank (\d) at t=([0-9.]+)", out)}
+
+
+def _last_checkpoint_loads(out: Path, step: int) -> None:
+    model, _, _ = load_checkpoint(out / "last")
+    assert model.cfg.name == "xr1-small"
+    assert read_train_state(out / "last")[1]["step"] == step
+    assert not (out / "last.tmp").exists()
+
+
+def test_a_rank_whose_step_raises_ends_every_rank_with_its_error(runs):
+    _, dirs, done = runs
+    rc, out, _ = done["raises"]
+    assert rc != 0
+    assert "rank 1 at t=" in out and "failed: ValueError: actions must be finite" in out
+    assert re.search(r"rank 0 at t=[0-9.]+: rank 1 of 2 failed at step 3 \(micro-batch 1\): "
+                     r"ValueError: actions must be finite", out), out[-3000:]
+    t = _stamps(out)
+    assert set(t) == {0, 1} and abs(t[0] - t[1]) < TIMEOUT_S  # told at once, no timeout waited
+    _last_checkpoint_loads(dirs["raises"], 2)
+
+
+def test_a_rank_that_dies_ends_every_rank(runs):
+    _, dirs, done = runs
+    rc, out, ended = done["dies"]
+    assert rc != 0
+    t = _stamps(out)
+    assert "killing myself after step 3" in out
+    assert "Signal 9 (SIGKILL) received" in out  # torchrun's summary names the dead rank
+    # rank 0 says why it stopped: the launcher's SIGTERM, or the collective that lost rank 1
+    assert ("[train rank 0 of 2] stopped by SIGTERM" in out
+            or "rank 0 of 2 lost the other ranks" in out), out[-3000:]
+    print(f"rank 1 killed; torchrun ended {ended - t[1]:.1f} s later")
+    assert ended - t[1] < TIMEOUT_S
+    _last_checkpoint_loads(dirs["dies"], 2)
+
+
+def test_resume_refuses_another_micro_batch_with_the_size_it_needs(tmp_path):
+    from xr1_policy_node.train.global_batch import BatchPlan
+
+    saved = BatchPlan(8, world=2, accum=2).describe()  # micro-batches of 2
+    with pytest.raises(ValueError, match="use --grad-accum 4"):
+        BatchPlan(8, world=1, accum=1).check_resume(saved, "runs/x/last")
+    BatchPlan(8, world=1, accum=4).check_resume(saved, "runs/x/last")
+    BatchPlan(8, world=4, accum=1).check_resume(saved, "runs/x/last")
+    with pytest.raises(ValueError, match="multiple of processes x --grad-accum"):
+        BatchPlan(6, world=4, accum=1)
+    assert np.array_equal(BatchPlan(8, 2).samples(0, 5, np.arange(10), None),
+                          BatchPlan(8, 1, 4).samples(0, 5, np.arange(10), None))
