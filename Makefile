@@ -5,7 +5,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup demo test bench lint msgs clean train-small train-full eval eval-small
+.PHONY: setup demo test bench lint msgs clean train-small train-small-derived train-full eval eval-small eval-small-derived
 
 setup:            ## create .venv, install everything, build xr1_msgs (quick when done)
 	@bash scripts/setup.sh
@@ -27,33 +27,44 @@ bench: setup      ## benchmark figures and ratios; also writes bench/results.jso
 # the release's DiT. Every step resumes after a kill. Review the evaluation, then copy
 # build/xr1-small to checkpoints/xr1-small.
 train-small: setup  ## record 240 Markov-expert demos of the two-slot task (2 processes), train xr1-small in four stages -> build/xr1-small
+	$(call SMALL_RECIPE,build/demos_ts,,build/train_small,,build/xr1-small)
+
+# The same recipe on bags of the bridge's topics only (no /xr1/action_chunk, as a teleoperator
+# records): every label is derived from the recorded motion through the sim's topic map.
+# Compare with `make eval-small-derived` (issue 35's derived- vs chunk-label table).
+train-small-derived: setup  ## the train-small recipe, labels derived from the recorded motion -> build/xr1-small-derived
+	$(call SMALL_RECIPE,build/demos_ts_bridge,--no-chunk-topic,build/train_small_derived,--topic-map config/topic_maps/xr1_sim.yaml,build/xr1-small-derived)
+
+# $(1) demos, $(2) record flags, $(3) run directory, $(4) train flags, $(5) the exported policy
+define SMALL_RECIPE
 	$(PY) -m xr1_policy_node.data record --sim-config checkpoints/sim_small.yaml --seeds 3000:3240 \
-	  --noise 0.01 --workers 2 --out build/demos_ts
+	  --noise 0.01 --workers 2 --out $(1) $(2)
 	# stage 1, the skill: the first 8 frames of every episode drawn 6x as often
-	$(PY) -m xr1_policy_node.train --data build/demos_ts --init xr1-small --out build/train_small/run_ts \
-	  --cache build/train_small/cache_ts --steps 7000 --batch-size 16 --lr 1e-3 --seed 0 \
+	$(PY) -m xr1_policy_node.train --data $(1) $(4) --init xr1-small --out $(3)/run_ts \
+	  --cache $(3)/cache_ts --steps 7000 --batch-size 16 --lr 1e-3 --seed 0 \
 	  --ckpt-every 500 --val-every 500 --val-episodes 8 --keep-every 2000 --max-minutes 55 \
 	  --early-frames 8 --early-weight 6 --freeze-embeddings
 	# stage 2, the decision: the demos' first frames drawn 1500x (the arm is chosen there)
-	$(PY) -m xr1_policy_node.train --data build/demos_ts --norm-from-init \
-	  --init build/train_small/run_ts/last --out build/train_small/run_ts_decision \
-	  --cache build/train_small/cache_ts_decision --steps 1000 --batch-size 16 --lr 3e-4 --seed 0 \
+	$(PY) -m xr1_policy_node.train --data $(1) $(4) --norm-from-init \
+	  --init $(3)/run_ts/last --out $(3)/run_ts_decision \
+	  --cache $(3)/cache_ts_decision --steps 1000 --batch-size 16 --lr 3e-4 --seed 0 \
 	  --ckpt-every 500 --val-every 500 --val-episodes 8 --early-frames 1 --early-weight 1500 \
 	  --freeze-embeddings
 	# stage 3, the skill back: stage 1's sampling at a low learning rate
-	$(PY) -m xr1_policy_node.train --data build/demos_ts --init build/train_small/run_ts_decision/last \
-	  --out build/train_small/run_ts_polish --cache build/train_small/cache_ts --steps 1000 \
+	$(PY) -m xr1_policy_node.train --data $(1) $(4) --init $(3)/run_ts_decision/last \
+	  --out $(3)/run_ts_polish --cache $(3)/cache_ts --steps 1000 \
 	  --batch-size 16 --lr 1e-4 --seed 0 --ckpt-every 500 --val-every 500 --val-episodes 8 \
-	  --early-frames 8 --early-weight 6 --freeze-embeddings --export build/train_small/xr1-small-velocity \
+	  --early-frames 8 --early-weight 6 --freeze-embeddings --export $(3)/xr1-small-velocity \
 	  --export-noise-scale 0
 	# stage 4, noise 1 and the prefix as served: the DiT predicts the clean chunk, with the
 	# release's FFT-over-time loss; a clean prefix shows the chunk the robot was executing
-	$(PY) -m xr1_policy_node.train --data build/demos_ts --norm-from-init \
-	  --init build/train_small/xr1-small-velocity --out build/train_small/run_ts_sample \
-	  --cache build/train_small/cache_ts --steps 2000 --batch-size 16 --lr 3e-4 --seed 3 \
+	$(PY) -m xr1_policy_node.train --data $(1) $(4) --norm-from-init \
+	  --init $(3)/xr1-small-velocity --out $(3)/run_ts_sample \
+	  --cache $(3)/cache_ts --steps 2000 --batch-size 16 --lr 3e-4 --seed 3 \
 	  --ckpt-every 500 --val-every 500 --val-episodes 8 --early-frames 8 --early-weight 6 \
 	  --freeze-embeddings --flow-prediction sample --loss release --prefix-source executed \
-	  --prefix-ease 10 --export build/xr1-small --export-noise-scale 1
+	  --prefix-ease 10 --export $(5) --export-noise-scale 1
+endef
 
 # The full task's recipe (checkpoints/README.md, "The decision first"): config/sim.yaml's
 # randomisation, from the committed checkpoint, every stage co-trained on questions about the
@@ -102,6 +113,14 @@ eval: setup       ## 2 x 20 held-out seeds of the full task (config/sim.yaml), s
 
 eval-small: setup ## 20 held-out seeds of the two-slot task (checkpoints/sim_small.yaml) with checkpoints/xr1-small -> build/eval_small
 	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --phrasings all --out build/eval_small
+
+# Issue 35's table: the derived-label policy beside the chunk-label one, 20 + 20 seeds that
+# neither was trained, tuned (100-109) or reported (0-19) on; training used 3000:3240.
+eval-small-derived: setup  ## build/xr1-small-derived and checkpoints/xr1-small on the two-slot task's seeds 200:240 -> build/eval_small_derived
+	$(PY) -m xr1_policy_node.eval --checkpoint build/xr1-small-derived --sim-config checkpoints/sim_small.yaml --seeds 200:220 --phrasings all --out build/eval_small_derived/derived_run1
+	$(PY) -m xr1_policy_node.eval --checkpoint build/xr1-small-derived --sim-config checkpoints/sim_small.yaml --seeds 220:240 --phrasings all --out build/eval_small_derived/derived_run2
+	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 200:220 --phrasings all --out build/eval_small_derived/chunk_run1
+	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 220:240 --phrasings all --out build/eval_small_derived/chunk_run2
 
 lint: setup       ## ruff, and the import layers of pyproject.toml ([tool.importlinter], docs/ARCHITECTURE.md)
 	$(VENV)/bin/ruff check .

@@ -6,7 +6,7 @@ cameras:
   right_wrist: /camera/right_wrist/image_raw
 joint_states: /joint_states
 joint_names: {}          # the bridge names its joints as config/robots/xr1_bimanual/robot.yaml
-base_twist: /odom        # nav_msgs/Odometry from the bridge; absent in a bag: zero base velocity
+base_twist: /odom        # nav_msgs/Odometry, as the bridge and the demo recorder publish it
 task:
   topic: /instruction
 failed: []

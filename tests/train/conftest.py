@@ -28,3 +28,19 @@ def tiny_demo(tmp_path_factory):
         rec.close()
     assert result.dropped == 0, f"{result.dropped} messages did not reach the recorder"
     return out, published, spec
+
+
+@pytest.fixture(scope="session")
+def tiny_teleop_demo(tmp_path_factory):
+    """The same episode as tiny_demo recorded with only the bridge's topics (no chunk topic),
+    as a teleoperator's bag: its path."""
+    from xr1_policy_node.sim_loop.record import DemoOptions, DemoRecorder
+
+    out = tmp_path_factory.mktemp("teleop") / "teleop_000005"
+    rec = DemoRecorder(load_config(SIM_SMALL), DemoOptions(max_frames=FRAMES, record_chunks=False))
+    try:
+        result = rec.record(5, out)
+    finally:
+        rec.close()
+    assert result.dropped == 0, f"{result.dropped} messages did not reach the recorder"
+    return out

@@ -28,9 +28,8 @@ ROOT = Path(__file__).resolve().parents[2]
 SIM_MAP = ROOT / "config/topic_maps/xr1_sim.yaml"
 DESC = RobotDescription.load(DEFAULT_ROBOT)
 CODEC = ActionCodec(DESC)
-# The demo recorder's bags have no odometry: the sim map without the base topic.
-MAP = TopicMap.from_dict({"cameras": TopicMap.load(SIM_MAP).cameras, "joint_states": "/joint_states",
-                          "task": {"topic": "/instruction"}})
+# The demo recorder publishes what the bridge does, odometry included: the sim's own map.
+MAP = TopicMap.load(SIM_MAP)
 
 
 def test_resampling_is_linear_between_stamps_and_holds_after_the_last():
@@ -160,8 +159,7 @@ def test_bad_recordings_are_skipped_with_reasons_and_counted(tiny_demo, tmp_path
     (root / "ep_corrupt").mkdir()
     (root / "ep_corrupt" / "ep_corrupt_0.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 64)
 
-    map_file = tmp_path / "map.yaml"
-    map_file.write_text(SIM_MAP.read_text().replace("base_twist: /odom", 'base_twist: ""'))
+    map_file = SIM_MAP  # the shipped map: the recordings have /odom, as the bridge's do
     demos = read_demos([root], DEFAULT_ROBOT, ReaderOptions(topic_map=str(map_file)))
     assert [e.path.name for e in demos.episodes] == ["ep_good"]
     reasons = {Path(k).name: v for k, v in demos.skipped.items()}
@@ -183,15 +181,29 @@ def test_bad_recordings_are_skipped_with_reasons_and_counted(tiny_demo, tmp_path
     assert "no usable recording among 6" in str(err.value) and "NaN: /joint_states" in str(err.value)
 
 
-def test_train_takes_a_bag_without_chunks_through_a_topic_map(tiny_demo, tmp_path):
+def test_train_takes_a_bag_without_chunks_through_a_topic_map(tiny_demo, tiny_teleop_demo,
+                                                             tmp_path):
+    """`data record --no-chunk-topic` bags (the bridge's topics only) train through a map."""
+    import shutil
+
+    from rosbags.highlevel import AnyReader
+
     from xr1_policy_node.model import Policy
     from xr1_policy_node.train.__main__ import main
     from xr1_policy_node.train.preset import init_small_checkpoint
 
     bag, _, spec = tiny_demo
-    _strip_chunks(bag, tmp_path / "bags" / "teleop_000")
-    map_file = tmp_path / "map.yaml"
-    map_file.write_text(SIM_MAP.read_text().replace("base_twist: /odom", 'base_twist: ""'))
+    with AnyReader([tiny_teleop_demo]) as r:
+        topics = set(r.topics)
+    assert "/xr1/action_chunk" not in topics and "/joint_states" in topics
+    assert {"/camera/ego/image_raw", "/instruction", "/sim/milestones"} <= topics
+    # the same episode as the chunk-recording: the same samples and motion, the labels derived
+    e = read_mapped_episode(tiny_teleop_demo, DESC, CODEC, MAP)
+    c = read_mapped_episode(_strip_chunks(bag, tmp_path / "stripped"), DESC, CODEC, MAP)
+    np.testing.assert_allclose(e.stamps, c.stamps)
+    np.testing.assert_allclose(e.actions, c.actions, atol=1e-6)
+    shutil.copytree(tiny_teleop_demo, tmp_path / "bags" / "teleop_000")
+    map_file = SIM_MAP  # the shipped map: the recordings have /odom, as the bridge's do
     init = init_small_checkpoint(tmp_path / "init", seed=1, instructions=[spec.instruction])
     args = ["--data", str(tmp_path / "bags"), "--init", str(init), "--out", str(tmp_path / "run"),
             "--steps", "2", "--batch-size", "2", "--val-episodes", "0", "--include-failed",

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import FRAMES
-from test_derived_labels import MAP, _strip_chunks
+from test_derived_labels import MAP, SIM_MAP, _strip_chunks
 
 from xr1_policy_node.data.__main__ import main as data_main
 from xr1_policy_node.data.lerobot_format import read_info
@@ -26,7 +26,9 @@ CODEC = ActionCodec(DESC)
 def exported(tiny_demo, tmp_path_factory):
     bag, _, spec = tiny_demo
     root = tmp_path_factory.mktemp("lerobot")
-    assert data_main(["export", str(bag), "--lerobot", str(root / "ds"), "--include-failed"]) == 0
+    # through the sim map: the bag has /odom, so the dataset has observation.base_twist
+    assert data_main(["export", str(bag), "--lerobot", str(root / "ds"), "--include-failed",
+                      "--topic-map", str(SIM_MAP)]) == 0
     return bag, spec, root / "ds"
 
 
@@ -42,6 +44,7 @@ def test_the_export_is_the_documented_v3_layout(exported):
     assert feats["observation.state"]["names"] == list(DESC.joint_order)
     assert feats["observation.images.ego"] == {"dtype": "image", "shape": [224, 224, 3],
                                                "names": ["height", "width", "channels"]}
+    assert feats["observation.base_twist"]["shape"] == [3]  # vx, vy, wz from the bag's /odom
     table = pq.read_table(ds / "data/chunk-000/file-000.parquet")
     assert set(table.column_names) == set(feats)
     assert table.num_rows == FRAMES and table["index"].to_pylist() == list(range(FRAMES))

@@ -31,6 +31,9 @@ def main(argv: list[str] | None = None) -> int:
     rec.add_argument("--all-targets", action="store_true",
                      help="record every scene once per cube (demo_<seed>_<colour>), so the "
                           "instruction alone decides which")
+    rec.add_argument("--no-chunk-topic", action="store_true",
+                     help="leave the expert's /xr1/action_chunk out of the bags: only the "
+                          "bridge's topics, as a teleoperator records (train with --topic-map)")
     rec.add_argument("--workers", type=int, default=1,
                      help="recording processes, each on its own ROS_DOMAIN_ID (one per core)")
     ins = sub.add_parser("inspect", help="read bags as the dataset reader does; report skips")

@@ -17,6 +17,8 @@ EXEC_EVERY = 5  # the robot executes every k-th chunk (5 frames at 15 Hz = 1/3 s
 # Topics a demonstration holds (the bridge's and the chunk topic); the reader requires them.
 CHUNK_TOPIC = "/" + topics.ACTION_CHUNK
 JOINT_STATES_TOPIC = "/" + topics.JOINT_STATES
+ODOM_TOPIC = "/" + topics.ODOM
+ROBOT_DESCRIPTION_TOPIC = "/" + topics.ROBOT_DESCRIPTION
 INSTRUCTION_TOPIC = "/" + topics.INSTRUCTION
 TASK_TOPIC = "/" + topics.SIM_TASK
 MILESTONES_TOPIC = "/" + topics.SIM_MILESTONES

@@ -38,6 +38,8 @@ from xr1_policy_node.recording.demo_format import (
     INSTRUCTION_TOPIC,
     JOINT_STATES_TOPIC,
     MILESTONES_TOPIC,
+    ODOM_TOPIC,
+    ROBOT_DESCRIPTION_TOPIC,
     TASK_TOPIC,
     bag_name,
 )
@@ -62,6 +64,9 @@ class DemoOptions:
     # "markov": every chunk planned from the measured state (expert_markov.py); "linear":
     # constant-speed segments on the clock (expert_linear.py); "min_jerk": the sim's own expert.
     expert: str = "markov"
+    # False: the bag holds only what the bridge publishes (cameras, joint states, the task,
+    # milestones), as a teleoperator's recording would: train from it with a topic map
+    record_chunks: bool = True
 
 
 @dataclass(frozen=True)
@@ -109,6 +114,7 @@ class DemoRecorder:
         self.exe.add_node(self.pub_node)
         self.exe.add_node(self.rec_node)
         self._make_publishers()
+        self.robot_state = self._robot_state(cfg)
         self._recorder = None
         self._received: dict[str, int] = {}
         self._make_subscriptions()
@@ -134,7 +140,20 @@ class DemoRecorder:
         self.pub_task = n.create_publisher(String, TASK_TOPIC, LATCHED_QOS)
         self.pub_milestones = n.create_publisher(String, MILESTONES_TOPIC, LATCHED_QOS)
 
+    def _robot_state(self, cfg: SimConfig):  # noqa: ANN202 - a sim_bridge type, imported late
+        """The bridge's robot-state publisher: /odom (recorded, the base's motion) and /tf."""
+        from sim_bridge.robot_state import RobotStatePublisher
+        from xr1_policy_node.kinematics import RobotDescription
+        from xr1_policy_node.kinematics.urdf import robot_urdf
+
+        urdf = robot_urdf(RobotDescription.load(cfg.resolve(cfg.robot_yaml)), self.sim.model)
+        return RobotStatePublisher(self.pub_node, self.sim.model, urdf, frame_prefix="",
+                                   description_topic=ROBOT_DESCRIPTION_TOPIC,
+                                   odom_topic=ODOM_TOPIC, cameras={},
+                                   width=cfg.camera_width, height=cfg.camera_height)
+
     def _make_subscriptions(self) -> None:
+        from nav_msgs.msg import Odometry
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import Image, JointState
         from std_msgs.msg import String
@@ -147,8 +166,10 @@ class DemoRecorder:
         self.topics = {
             **{t: ("sensor_msgs/msg/Image", Image, best_effort) for t in CAMERA_TOPICS.values()},
             JOINT_STATES_TOPIC: ("sensor_msgs/msg/JointState", JointState, best_effort),
+            ODOM_TOPIC: ("nav_msgs/msg/Odometry", Odometry, reliable),
             INSTRUCTION_TOPIC: ("std_msgs/msg/String", String, reliable),
-            CHUNK_TOPIC: ("xr1_msgs/msg/ActionChunk", ActionChunk, reliable),
+            **({CHUNK_TOPIC: ("xr1_msgs/msg/ActionChunk", ActionChunk, reliable)}
+               if self.opt.record_chunks else {}),
             TASK_TOPIC: ("std_msgs/msg/String", String, LATCHED_QOS),
             MILESTONES_TOPIC: ("std_msgs/msg/String", String, LATCHED_QOS),
         }
@@ -161,7 +182,9 @@ class DemoRecorder:
 
     def _wait_matched(self, timeout_s: float = 10.0) -> None:
         """Wait until every publisher sees the recorder's subscription (discovery)."""
-        pubs = [*self.pub_images.values(), self.pub_js, self.pub_instruction, self.pub_chunk,
+        pubs = [*self.pub_images.values(), self.pub_js, self.robot_state.pub_odom,
+                self.pub_instruction,
+                *([self.pub_chunk] if self.opt.record_chunks else []),
                 self.pub_task, self.pub_milestones]
         missing = wait_for_subscribers(pubs, timeout_s,
                                        wait=lambda: self.exe.spin_once(timeout_sec=0.02))
@@ -210,7 +233,8 @@ class DemoRecorder:
         expected: dict[str, int] = {}
 
         def sent(topic: str) -> None:
-            expected[topic] = expected.get(topic, 0) + 1
+            if topic in self.topics:  # what the recorder subscribes to, it must have heard
+                expected[topic] = expected.get(topic, 0) + 1
 
         self.pub_task.publish(String(data=spec.to_json()))
         sent(TASK_TOPIC)
@@ -264,9 +288,11 @@ class DemoRecorder:
         self._now_ns = int(round(now * 1e9))
         self.pub_clock.publish(Clock(clock=sec_to_stamp(now)))
         js = sim.joint_state()
-        self.pub_js.publish(numpy_to_joint_state(js.names, js.position, js.velocity, js.effort,
-                                                 stamp=js.stamp))
+        js_msg = numpy_to_joint_state(js.names, js.position, js.velocity, js.effort, stamp=js.stamp)
+        self.pub_js.publish(js_msg)
         sent(JOINT_STATES_TOPIC)
+        self.robot_state.publish_joint_state(js, js_msg.header.stamp)  # odom, as the bridge
+        sent(ODOM_TOPIC)
         for key, img in self.renderer.render(sim.snapshot()).items():
             self.pub_images[key].publish(numpy_to_image(img, "rgb8", stamp=now,
                                                         frame_id=CAMERA_FRAME_IDS[key]))
@@ -359,7 +385,8 @@ def record_command(args: argparse.Namespace) -> int:
         return _record_in_parallel(args)
     results = record_demos(load_config(args.sim_config), list(parse_seeds(args.seeds)), args.out,
                            DemoOptions(noise_m=args.noise, expert=args.expert,
-                                       max_frames=args.max_frames),
+                                       max_frames=args.max_frames,
+                                       record_chunks=not args.no_chunk_topic),
                            all_targets=args.all_targets)
     ok = sum(r.success for r in results)
     print(f"recorded {len(results)} episodes into {args.out}: {ok} succeeded, "
@@ -379,7 +406,8 @@ def _record_in_parallel(args) -> int:
     for i, part in enumerate(p for p in parts if p):
         cmd = ["record", "--sim-config", args.sim_config, "--seeds", ",".join(map(str, part)),
                "--out", args.out, "--noise", repr(args.noise), "--expert", args.expert,
-               "--max-frames", str(args.max_frames), *(["--all-targets"] if args.all_targets else [])]
+               "--max-frames", str(args.max_frames), *(["--all-targets"] if args.all_targets else []),
+               *(["--no-chunk-topic"] if args.no_chunk_topic else [])]
         env = dict(os.environ, ROS_DOMAIN_ID=str((base + 1 + i) % 100))
         procs.append(subprocess.Popen([sys.executable, "-m", "xr1_policy_node.data", *cmd], env=env))
     codes = [p.wait() for p in procs]
