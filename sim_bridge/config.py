@@ -15,6 +15,7 @@ from sim_bridge.phrasings import PHRASINGS
 from xr1_msgs_py import topics
 
 NODE_NAME = "sim_bridge"
+TASKS = ("pick_place", "handover")
 REPO_ROOT = Path(__file__).resolve().parent.parent
 PACKAGE_DIR = Path(__file__).resolve().parent
 
@@ -54,6 +55,8 @@ class SimConfig:
     position_tolerance: float = 1e-6  # rad or m a commanded position may exceed a limit by
 
     # --- task: pick the named cube and place it in the bin ---
+    # pick_place | handover (sim_bridge/task_handover.py: drive to the table, pick with the arm
+    # on the cube's side, hand the cube to the other arm, place it in the bin on the other side)
     task: str = "pick_place"
     publish_instruction: bool = True  # also publish the instruction on /instruction at reset
     # instruction wording: canonical (one sentence) | train | heldout | all (sim_bridge/phrasings.py)
@@ -72,6 +75,18 @@ class SimConfig:
     rest_speed: float = 0.05  # m/s, the cube must move slower than this to count as placed
     lift_height: float = 0.05  # m above its start height for the `lifted` milestone
     reach_distance: float = 0.04  # m EE to cube centre for the `reached` milestone
+    # handover: cube_y_min / max are the |y| range on the target's side (mirrored on the right),
+    # and the bin sits at (bin_x, -side * |bin_y|), on the other side
+    base_start_x_min: float = 0.0  # m, world x of the base at reset (0: at the table)
+    base_start_x_max: float = 0.0
+    base_start_y_range: float = 0.0  # m, base y drawn from [-range, range]
+    base_start_yaw_range: float = 0.0  # rad, base heading drawn from [-range, range]
+    arrive_distance: float = 0.12  # m footprint-to-table clearance for the `arrived` milestone
+    arrive_yaw: float = 0.1  # rad |heading| (the table faces +x) for `arrived`
+    # base safety: the base stops this far from the table's outline (sim_bridge/keep_out.py;
+    # 0 = off). The docked base of pick_place is 0.07 m from the table.
+    base_keep_out: float = 0.0
+    base_keep_out_lookahead: float = 0.05  # s of the commanded twist checked ahead
 
     # --- topics (every one can be remapped here; cameras: xr1_msgs_py.topics.CAMERA_TABLE) ---
     joint_states_topic: str = "joint_states"
@@ -90,6 +105,7 @@ class SimConfig:
     action_chunk_topic: str = "xr1/action_chunk"
     robot_description_topic: str = "robot_description"
     odom_topic: str = "odom"
+    base_safety_topic: str = "sim/base_safety"  # std_msgs/String, latched: keep-out stops
 
     # --- scripted expert (publishes ActionChunks from privileged state) ---
     expert_enabled: bool = False
@@ -111,6 +127,13 @@ class SimConfig:
             raise ValueError("sim config: camera_width and camera_height must be positive")
         if self.cube_x_min > self.cube_x_max or self.cube_y_min > self.cube_y_max:
             raise ValueError("sim config: cube ranges need min <= max")
+        if self.task not in TASKS:
+            raise ValueError(f"sim config: task must be one of {TASKS}, got {self.task!r}")
+        if self.base_start_x_min > self.base_start_x_max:
+            raise ValueError("sim config: base_start_x_min must be <= base_start_x_max")
+        if not (math.isfinite(self.base_keep_out) and self.base_keep_out >= 0):
+            raise ValueError(f"sim config: base_keep_out must be >= 0 (0 = off), "
+                             f"got {self.base_keep_out}")
         if self.phrasings not in PHRASINGS:
             raise ValueError(f"sim config: phrasings must be one of {sorted(PHRASINGS)}, "
                              f"got {self.phrasings!r}")

@@ -24,8 +24,10 @@ from sim_bridge.commands import (
 )
 from sim_bridge.config import SimConfig
 from sim_bridge.follower import TrajectoryFollower
+from sim_bridge.keep_out import Footprint, KeepOut
 from sim_bridge.robot import RobotIndex, RobotSpec
-from sim_bridge.task import EpisodeSpec, Milestones, PickPlaceTask, sample_episode
+from sim_bridge.task import EpisodeSpec, Milestones, PickPlaceTask
+from sim_bridge.task_handover import HandoverTask
 from sim_bridge.watchdog import Watchdog
 from xr1_policy_node.kinematics.names import BASE_JOINTS
 
@@ -64,7 +66,7 @@ class SimCore:
         self.data = mujoco.MjData(self.model)
         self.robot = RobotSpec.load(cfg.resolve(cfg.robot_yaml))
         self.index = RobotIndex.build(self.model, self.robot)
-        self.task = PickPlaceTask(self.model, cfg)
+        self.task = (HandoverTask if cfg.task == "handover" else PickPlaceTask)(self.model, cfg)
         pmask = self.index.position_mask
         self._pos_cols = np.flatnonzero(pmask)
         pos_names = self.index.position_joints
@@ -80,6 +82,10 @@ class SimCore:
             pos_names, np.zeros(len(pos_names)), lower, upper,
             np.array([self.robot.velocity[n] for n in pos_names]))
         self.twist = Twist(0.0, 0.0, 0.0)
+        self._base_twist = (0.0, 0.0, 0.0)  # the twist applied this period (after the keep-out)
+        self.keep_out = (KeepOut(Footprint.from_model(self.model), cfg.base_keep_out,
+                                 max(cfg.base_keep_out_lookahead, self.control_dt))
+                         if cfg.base_keep_out > 0 else None)
         self.watchdog = Watchdog(cfg.watchdog_timeout_ms / 1000.0)
         self.rejections = RejectionLog()
         self.accepted = 0
@@ -91,12 +97,7 @@ class SimCore:
     def reset(self, seed: int | None = None, target: str | None = None) -> EpisodeSpec:
         """Start the next episode: robot at home, objects drawn from (seed, episode id)."""
         self.episode_id += 1
-        spec = sample_episode(self.cfg, self.episode_id, seed)
-        if target is not None:
-            if target not in spec.cubes:
-                raise ValueError(f"unknown reset target '{target}' (have {sorted(spec.cubes)})")
-            spec = EpisodeSpec(spec.episode_id, spec.seed, spec.task, target,
-                               f"put the {target} cube in the bin", spec.cubes, spec.bin_xy)
+        spec = self.task.sample(self.episode_id, seed, target)
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         home = np.clip(self.robot.home_vector(), self.index.lower, self.index.upper)
@@ -178,11 +179,11 @@ class SimCore:
         d, idx = self.data, self.index
         setpoint = self.follower.update(self.time)
         d.ctrl[idx.actuator_id[self._pos_cols]] = setpoint
-        yaw = float(d.qpos[idx.qpos_adr[idx.base_cols[2]]])
+        x, y, yaw = (float(v) for v in d.qpos[idx.qpos_adr[idx.base_cols]])
         c, s = math.cos(yaw), math.sin(yaw)
-        t = self.twist
+        vx, vy, wz = self._base_twist
         # base-frame twist -> world-frame joint velocities (REP-103, the sim's job)
-        d.ctrl[idx.actuator_id[idx.base_cols]] = (c * t.vx - s * t.vy, s * t.vx + c * t.vy, t.wz)
+        d.ctrl[idx.actuator_id[idx.base_cols]] = (c * vx - s * vy, s * vx + c * vy, wz)
 
     def step_control(self) -> Milestones:
         """Advance one control period: watchdog, commands, physics substeps, task."""
@@ -191,6 +192,12 @@ class SimCore:
             self.follower.hold()
         if trip_base:
             self.twist = Twist(0.0, 0.0, 0.0)
+        t = self.twist
+        self._base_twist = (t.vx, t.vy, t.wz)
+        if self.keep_out is not None:  # the safety scanner: once per control period
+            idx = self.index
+            x, y, yaw = (float(v) for v in self.data.qpos[idx.qpos_adr[idx.base_cols]])
+            self._base_twist = self.keep_out.filter(x, y, yaw, t.vx, t.vy, t.wz)
         for _ in range(self.substeps):
             self._apply_controls()
             mujoco.mj_step(self.model, self.data)
@@ -232,4 +239,8 @@ class SimCore:
             "rate_limited_updates": self.follower.rate_limited,
             "watchdog_arm_trips": self.watchdog.arm_trips,
             "watchdog_base_trips": self.watchdog.base_trips,
+            **({} if self.keep_out is None else {
+                "keep_out_stops": self.keep_out.stops,
+                "keep_out_stopped": self.keep_out.stopped,
+                "base_clearance": self.keep_out.clearance}),
         }

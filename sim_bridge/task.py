@@ -152,6 +152,17 @@ class PickPlaceTask:
         return {g for g in range(self.model.ngeom) if int(self.model.geom_bodyid[g]) in bodies}
 
     # --- episode set-up ---
+    def sample(self, episode_id: int, seed: int | None = None,
+               target: str | None = None) -> EpisodeSpec:
+        """The episode (seed, episode_id) draws; `target` names the cube instead of the draw."""
+        spec = sample_episode(self.cfg, episode_id, seed)
+        if target is None:
+            return spec
+        if target not in spec.cubes:
+            raise ValueError(f"unknown reset target '{target}' (have {sorted(spec.cubes)})")
+        return EpisodeSpec(spec.episode_id, spec.seed, spec.task, target,
+                           f"put the {target} cube in the bin", spec.cubes, spec.bin_xy)
+
     def apply(self, data: mujoco.MjData, spec: EpisodeSpec) -> None:
         """Place bin and cubes (call after mj_resetData, before mj_forward)."""
         z = self.table_height + self.cube_half + 1e-4
