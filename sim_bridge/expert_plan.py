@@ -9,6 +9,7 @@ Between waypoints the position follows a minimum-jerk profile and the rotation a
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -138,15 +139,19 @@ def _slerp(r0: np.ndarray, r1: np.ndarray, s: float) -> np.ndarray:
     return r0 @ step
 
 
-def sample_plan(waypoints: list[Waypoint], t: float) -> tuple[EEPose, float, str]:
-    """(pose, gripper opening, phase) of the plan at time t (holds the last waypoint)."""
+def sample_plan(waypoints: list[Waypoint], t: float,
+                ease: Callable[[float], float] | None = None) -> tuple[EEPose, float, str]:
+    """(pose, gripper opening, phase) of the plan at time t (holds the last waypoint). Inside a
+    segment the progress is `ease(u)` of the segment's time fraction u: minimum jerk unless
+    given (the identity gives constant speed)."""
+    ease = ease or _min_jerk
     if t <= waypoints[0].time:
         w = waypoints[0]
         return w.pose, w.gripper, w.phase
     for a, b in zip(waypoints, waypoints[1:], strict=False):
         if t < b.time:
             u = (t - a.time) / (b.time - a.time)
-            s = _min_jerk(u)
+            s = ease(u)
             pos = a.pose.pos + s * (b.pose.pos - a.pose.pos)
             rot = _slerp(a.pose.rot, b.pose.rot, s)
             grip = a.gripper + s * (b.gripper - a.gripper)

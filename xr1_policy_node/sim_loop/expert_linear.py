@@ -21,7 +21,7 @@ open ramps are short, and holding commands 2 cm rather than 0: the fingers still
 from __future__ import annotations
 
 from sim_bridge.expert import ScriptedExpert
-from sim_bridge.expert_plan import EEPose, ExpertParams, Waypoint, _slerp
+from sim_bridge.expert_plan import EEPose, ExpertParams, Waypoint, sample_plan
 
 # The plan of the sim expert with the gripper phases made observable (see the module docstring).
 LINEAR_PARAMS = ExpertParams(close_time=0.4, open_time=0.4, settle_time=0.0, gripper_closed=0.02)
@@ -29,16 +29,7 @@ LINEAR_PARAMS = ExpertParams(close_time=0.4, open_time=0.4, settle_time=0.0, gri
 
 def sample_linear(waypoints: list[Waypoint], t: float) -> tuple[EEPose, float, str]:
     """(pose, gripper opening, phase) at plan time t with constant speed inside each segment."""
-    if t <= waypoints[0].time:
-        w = waypoints[0]
-        return w.pose, w.gripper, w.phase
-    for a, b in zip(waypoints, waypoints[1:], strict=False):
-        if t < b.time:
-            u = (t - a.time) / (b.time - a.time)
-            pos = a.pose.pos + u * (b.pose.pos - a.pose.pos)
-            return EEPose(pos, _slerp(a.pose.rot, b.pose.rot, u)), a.gripper + u * (b.gripper - a.gripper), b.phase
-    w = waypoints[-1]
-    return w.pose, w.gripper, "done"
+    return sample_plan(waypoints, t, ease=lambda u: u)
 
 
 class LinearExpert(ScriptedExpert):
