@@ -99,6 +99,23 @@ class Monitor(SpinningNode):
         self.commands += 1
 
 
+def _start_viewer(port: int, log_dir: Path) -> Child | None:
+    """The live viewer in a process of its own (it only subscribes); its URL once it serves."""
+    viewer = _start("viewer", [PY, "-m", "xr1_policy_node.viz", "--live", "--port", str(port)],
+                    log_dir)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and viewer.alive():
+        for line in viewer.log().splitlines():
+            if line.startswith("viz: open "):
+                print(f"[demo] viewer: {line.removeprefix('viz: open ')}", flush=True)
+                return viewer
+        time.sleep(0.2)
+    print(f"[demo] viewer did not start (the run goes on without it): {viewer.tail(500)}",
+          flush=True)
+    viewer.stop()
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m xr1_policy_node.demo", description=__doc__)
     ap.add_argument("--checkpoint", help=f"checkpoint dir (default: {served.CHECKPOINT})")
@@ -111,6 +128,10 @@ def main(argv: list[str] | None = None) -> int:
                          "first chunks after start-up are slow, and a seed needs 11-20 s of sim time)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--instruction", help="default: the instruction of the sim's task")
+    ap.add_argument("--viz", action="store_true",
+                    help="open the live viewer beside the run (python -m xr1_policy_node.viz "
+                         "--live) and print its URL; make demo runs without it")
+    ap.add_argument("--viz-port", type=int, default=9090, help="the viewer's web port")
     ap.add_argument("--node-arg", action="append", default=[],
                     help="extra argument for the node, e.g. --node-arg=--set --node-arg=worker=thread")
     args = ap.parse_args(argv)
@@ -131,6 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     node = _start("xr1_policy_node", [PY, "-m", "xr1_policy_node", "--config",
                                                 node_cfg, "--checkpoint", ckpt,
                                                 *args.node_arg], work)
+    viewer = _start_viewer(args.viz_port, work) if args.viz else None
     rc = 0
     try:
         deadline = time.monotonic() + 120
@@ -177,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
             "task_success": monitor.success,
             "logs": [str(bridge.log_path), str(node.log_path)],
         }
+        if viewer is not None:
+            viewer.stop()
         node_rc, bridge_rc = node.stop(), bridge.stop()
         monitor.close()
         summary.update(node_exit=node_rc, bridge_exit=bridge_rc)

@@ -1,0 +1,1 @@
+"""`python -m xr1_policy_node.viz`: a rerun viewer of the stack (see __main__.py)."""
