@@ -52,7 +52,8 @@ def synthetic(seed: int = 0) -> SampleArrays:
 def options(args: argparse.Namespace) -> TrainOptions:
     return TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=1e-3, warmup=2,
                         ckpt_every=args.ckpt_every, val_every=args.steps, val_samples=2, threads=1,
-                        seed=args.seed, grad_accum=args.grad_accum, shard=args.shard)
+                        seed=args.seed, grad_accum=args.grad_accum, shard=args.shard,
+                        precision=args.precision)
 
 
 def split(arrays: SampleArrays) -> tuple[np.ndarray, np.ndarray]:
@@ -82,6 +83,7 @@ def main() -> int:
     p.add_argument("--ckpt-every", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--shard", default="none")
+    p.add_argument("--precision", default="saved")
     p.add_argument("--timeout", type=float, default=20.0)
     p.add_argument("--poison-step", type=int, default=0)
     p.add_argument("--die-after", type=int, default=0)

@@ -5,6 +5,8 @@
     gradients are summed differs);
   * a 2-process run killed with SIGKILL mid-run resumes, on 2 processes or on 1, to what the
     uninterrupted run computed; a resume that would change the micro-batch size is refused;
+  * the same run sharded (FSDP) computes the same losses, and its checkpoint resumes in one
+    process;
   * a rank whose step raises (a NaN in its samples) or that dies (SIGKILL) ends every rank
     with a nonzero exit and a message naming the failure, well within the group's timeout,
     and the last checkpoint stays loadable.
@@ -13,6 +15,7 @@ The 2-process runs of the same script start together (one wait for the imports).
 
 from __future__ import annotations
 
+import concurrent.futures
 import json
 import os
 import re
@@ -37,8 +40,12 @@ from xr1_policy_node.train.state import read_train_state
 
 WORKER = Path(__file__).with_name("dist_worker.py")
 STEPS, BATCH = 6, 4
-TIMEOUT_S = 20.0  # the workers' process-group timeout
-TOL = 1e-5  # relative, on every loss term and weight; measured: 3e-7 (see test)
+TIMEOUT_S = 30.0  # the workers' process-group timeout: every failure must end the run sooner
+TOL = 1e-5  # relative, on every loss term (and DDP's weights); measured: 6e-8 (see test)
+# FSDP's reduce-scatter sums in another order than DDP's all-reduce; AdamW divides each
+# update by the gradient's own scale, so on weights whose gradients are near zero those
+# rounding differences become lr-sized: measured 3e-4 of the tensor's largest weight
+FSDP_WEIGHT_TOL = 2e-3
 LAUNCH_S = 240  # a torchrun run's wall limit here (2 shared cores: imports take 15 s loaded)
 
 
@@ -52,8 +59,8 @@ def _torchrun(init: Path, out: Path, *extra: str, nproc: int = 2) -> subprocess.
            f"--nproc_per_node={nproc}", str(WORKER), "--init", str(init), "--out", str(out),
            "--steps", str(STEPS), "--batch-size", str(BATCH), "--timeout", str(TIMEOUT_S), *extra]
     with open(out.with_suffix(".log"), "w") as log:
-        return subprocess.Popen(cmd, env=_env(), stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+        return _timed(subprocess.Popen(cmd, env=_env(), stdout=log, stderr=subprocess.STDOUT,
+                                       start_new_session=True))
 
 
 def _log(proc: subprocess.Popen) -> str:
@@ -61,21 +68,25 @@ def _log(proc: subprocess.Popen) -> str:
 
 
 def _finish(*procs: subprocess.Popen) -> list[tuple[int, str, float]]:
-    """Wait for every run: (exit code, output, time.time() when it exited) each."""
-    ended: dict[int, float] = {}
-    deadline = time.monotonic() + LAUNCH_S
-    while len(ended) < len(procs):
-        for i, p in enumerate(procs):
-            if i not in ended and p.poll() is not None:
-                ended[i] = time.time()
-        if time.monotonic() > deadline:
-            for i, p in enumerate(procs):
-                if i not in ended:
-                    os.killpg(p.pid, signal.SIGKILL)
-                    p.wait()
-                    pytest.fail(f"torchrun ran past {LAUNCH_S} s (a hang):\n{_log(p)[-3000:]}")
-        time.sleep(0.05)
-    return [(p.returncode, _log(p), ended[i]) for i, p in enumerate(procs)]
+    """Wait for every run: (exit code, output, time.time() when it exited) each; the exit
+    times are taken by a thread per run, so a run is timed even while the test waits on
+    another."""
+    ended = [p.ended.result() for p in procs]
+    return [(p.returncode, _log(p), t) for p, t in zip(procs, ended, strict=True)]
+
+
+def _timed(proc: subprocess.Popen) -> subprocess.Popen:
+    def wait() -> float:
+        try:
+            proc.wait(timeout=LAUNCH_S)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            return float("inf")  # a hang: every check of the run fails on its time
+        return time.time()
+
+    proc.ended = concurrent.futures.ThreadPoolExecutor(1).submit(wait)
+    return proc
 
 
 def _history(out: Path) -> list[dict]:
@@ -108,7 +119,8 @@ def _max_weight_diff(a: Path, b: Path) -> float:
 def _one_process(init: Path, out: Path, grad_accum: int, steps: int = STEPS) -> FineTuner:
     """The same training as a worker's, in this process (world size 1, no process group)."""
     args = type("Args", (), {"steps": steps, "batch_size": BATCH, "grad_accum": grad_accum,
-                             "ckpt_every": 2, "seed": 0, "shard": "none"})()
+                             "ckpt_every": 2, "seed": 0, "shard": "none",
+                             "precision": "saved"})()
     arrays = synthetic()
     train_idx, val_idx = split(arrays)
     norm = norm_stats(arrays.states[train_idx], arrays.actions[train_idx])
@@ -123,29 +135,31 @@ def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("dist")
     init = init_small_checkpoint(root / "init", seed=3, instructions=list(INSTRUCTIONS),
                                  tokenizer="words")
-    dirs = {name: root / name for name in ("whole", "killed", "raises", "dies")}
+    dirs = {name: root / name for name in ("whole", "killed", "fsdp", "raises", "dies")}
     for d in dirs.values():
         d.mkdir()
     procs = {"whole": _torchrun(init, dirs["whole"]),
              "killed": _torchrun(init, dirs["killed"], "--pause-after", "3"),
+             "fsdp": _torchrun(init, dirs["fsdp"], "--pause-after", "3", "--shard", "fsdp"),
              "raises": _torchrun(init, dirs["raises"], "--poison-step", "3"),
              "dies": _torchrun(init, dirs["dies"], "--die-after", "3")}
     # the killed run: SIGKILL to torchrun and both ranks once both have done step 3 (step 2
     # checkpointed, step 3 not)
     deadline = time.monotonic() + LAUNCH_S
-    while _log(procs["killed"]).count("paused after step 3") < 2:
-        assert procs["killed"].poll() is None, _log(procs["killed"])[-3000:]
-        assert time.monotonic() < deadline, "the run to kill never reached step 3"
-        time.sleep(0.1)
-    os.killpg(procs["killed"].pid, signal.SIGKILL)
+    for name in ("killed", "fsdp"):
+        while _log(procs[name]).count("paused after step 3") < 2:
+            assert procs[name].poll() is None, _log(procs[name])[-3000:]
+            assert time.monotonic() < deadline, f"the run to kill ({name}) never reached step 3"
+            time.sleep(0.1)
+        os.killpg(procs[name].pid, signal.SIGKILL)
     done = dict(zip(procs, _finish(*procs.values()), strict=True))
     return init, dirs, done
 
 
 def test_two_processes_compute_the_losses_of_one(runs, tmp_path):
     init, dirs, done = runs
-    rc, out, _ = done["whole"]
-    assert rc == 0, out[-3000:]
+    rc, out, ended = done["whole"]
+    assert rc == 0 and ended < float("inf"), out[-3000:]
     one = _one_process(init, tmp_path / "one", grad_accum=2)  # 1 process x 2 micro-batches of 2
     one.run(progress=False)
     loss_diff = _max_loss_diff(_history(dirs["whole"]), one.history)
@@ -153,6 +167,17 @@ def test_two_processes_compute_the_losses_of_one(runs, tmp_path):
     print(f"1 vs 2 processes, {STEPS} steps: max relative loss difference {loss_diff:.2e}, "
           f"weights {weight_diff:.2e}")
     assert loss_diff <= TOL and weight_diff <= TOL
+    # rank 0's TensorBoard scalars: every loss term, LR, grad norm, samples/s, one per step
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(tmp_path / "one" / "tensorboard"))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {"loss/total", "loss/flow", "loss/wta", "loss/score", "lr", "grad_norm",
+            "samples_per_s", "val/mse"} <= tags
+    assert [e.step for e in events.Scalars("loss/total")] == list(range(1, STEPS + 1))
+    assert [e.value for e in events.Scalars("grad_norm")] == pytest.approx(
+        [h["grad_norm"] for h in one.history])
     # the micro-batch is what the losses depend on: 1 x 4 draws other noise (the test can fail)
     other = _one_process(init, tmp_path / "other", grad_accum=1, steps=1)
     other.run(progress=False)
@@ -182,8 +207,28 @@ def test_a_killed_run_resumes_on_two_processes_or_on_one(runs, tmp_path):
     assert one.step == at
     one.run(progress=False)
     assert one.history[:at] == whole[:at]
+    loss_diff, weight_diff = _max_loss_diff(one.history, whole), _max_weight_diff(on_one, dirs["whole"])
+    print(f"killed on 2, resumed on 1 process vs never interrupted: max relative loss "
+          f"difference {loss_diff:.2e}, weights {weight_diff:.2e}")
+    assert loss_diff <= TOL and weight_diff <= TOL
+
+
+def test_a_sharded_run_computes_the_same_and_resumes_on_one_process(runs, tmp_path):
+    """FSDP (fully_shard over 2 processes): the losses of DDP; its checkpoint, gathered by
+    rank 0 in the single-process format, resumes in one process to the DDP run's end."""
+    init, dirs, done = runs
+    assert done["fsdp"][0] == -signal.SIGKILL
+    whole = _history(dirs["whole"])
+    assert _step_of(dirs["fsdp"]) == 2
+    assert _max_loss_diff(_history(dirs["fsdp"]), whole[:2]) <= TOL
+    one = _one_process(init, dirs["fsdp"], grad_accum=2)
+    assert one.step == 2
+    one.run(progress=False)
     assert _max_loss_diff(one.history, whole) <= TOL
-    assert _max_weight_diff(on_one, dirs["whole"]) <= TOL
+    weight_diff = _max_weight_diff(dirs["fsdp"], dirs["whole"])
+    print(f"FSDP then 1 process vs DDP: max relative loss difference "
+          f"{_max_loss_diff(one.history, whole):.2e}, weights {weight_diff:.2e}")
+    assert weight_diff <= FSDP_WEIGHT_TOL
 
 
 def _stamps(out: str) -> dict[int, float]:
@@ -199,13 +244,16 @@ def _last_checkpoint_loads(out: Path, step: int) -> None:
 
 def test_a_rank_whose_step_raises_ends_every_rank_with_its_error(runs):
     _, dirs, done = runs
-    rc, out, _ = done["raises"]
-    assert rc != 0
+    rc, out, ended = done["raises"]
+    assert rc != 0 and ended < float("inf"), out[-3000:]
     assert "rank 1 at t=" in out and "failed: ValueError: actions must be finite" in out
     assert re.search(r"rank 0 at t=[0-9.]+: rank 1 of 2 failed at step 3 \(micro-batch 1\): "
                      r"ValueError: actions must be finite", out), out[-3000:]
     t = _stamps(out)
     assert set(t) == {0, 1} and abs(t[0] - t[1]) < TIMEOUT_S  # told at once, no timeout waited
+    print(f"rank 1's step raised; rank 0 said so {t[0] - t[1]:+.1f} s later, torchrun ended "
+          f"{ended - t[1]:.1f} s later")
+    assert ended - t[1] < TIMEOUT_S
     _last_checkpoint_loads(dirs["raises"], 2)
 
 
@@ -236,3 +284,20 @@ def test_resume_refuses_another_micro_batch_with_the_size_it_needs(tmp_path):
         BatchPlan(6, world=4, accum=1)
     assert np.array_equal(BatchPlan(8, 2).samples(0, 5, np.arange(10), None),
                           BatchPlan(8, 1, 4).samples(0, 5, np.arange(10), None))
+
+
+def test_the_memory_table_counts_every_parameter_and_shards_the_states():
+    from xr1_policy_node.model.param_count import count_parameters
+    from xr1_policy_node.model.presets import get_preset
+    from xr1_policy_node.train.memory import GB, estimate
+
+    cfg = get_preset("xr1-5b")
+    p = count_parameters(cfg)["total"]
+    one = estimate(cfg, 1, "ddp", "bf16", 4)
+    assert one["weights"] == round(4 * p / GB, 1) and one["adamw"] == round(8 * p / GB, 1)
+    pure = estimate(cfg, 1, "ddp", "saved", 4)  # the preset's bf16 throughout
+    assert pure["weights"] == round(2 * p / GB, 1) and "bf16_copy" not in pure
+    sharded = estimate(cfg, 8, "fsdp", "bf16", 4)
+    assert sharded["adamw"] == round(8 * p / 8 / GB, 1)
+    assert sharded["activations"] == one["activations"] > 0
+    assert sharded["total"] < 80 < one["total"]  # FSDP fits an 80 GB GPU, one GPU does not

@@ -198,9 +198,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--shard", choices=("ddp", "fsdp"), default="ddp",
                    help="under torchrun: DDP (a whole model per process) or FSDP (weights, "
                         "gradients and AdamW moments split over processes)")
-    p.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto",
-                   help="bf16: mixed precision with fp32 master weights (auto: bf16 on a GPU, "
-                        "fp32 on the CPU)")
+    p.add_argument("--precision", choices=("auto", "saved", "bf16"), default="auto",
+                   help="saved: the init checkpoint's own dtype throughout (xr1-small fp32, the "
+                        "paper's presets bf16); bf16: mixed precision, fp32 master weights and "
+                        "AdamW moments (auto: bf16 on a GPU, saved on the CPU)")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
                    help="where each process trains (auto: its GPU, LOCAL_RANK, if there is one)")
     p.add_argument("--dist-timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
@@ -268,7 +269,7 @@ def _train(args: argparse.Namespace, world) -> int:
     world.wait_for_main()
     device_type = world.device.split(":")[0]
     precision = args.precision if args.precision != "auto" else (
-        "bf16" if device_type == "cuda" else "fp32")
+        "bf16" if device_type == "cuda" else "saved")
     opt = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr, warmup=args.warmup,
                        seed=args.seed, ckpt_every=args.ckpt_every, val_every=args.val_every,
                        max_minutes=args.max_minutes, threads=args.threads,

@@ -178,6 +178,10 @@ def announce_sigterm(world: World) -> None:
 
 def close_world(world: World) -> None:
     if world.grouped:
+        import signal
+
+        # the launcher's SIGTERM may come while this rank exits anyway: let it end quietly
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
         import torch.distributed as dist
 
         if dist.is_initialized():

@@ -5,9 +5,11 @@ and DDP and FSDP act in `forward`. So the model is held by `_Closure`, a module 
 runs a function: `Engine.run(fn)` passes each loss (or validation) computation through it, and
 the wrapper's hooks see every parameter the function uses.
 
-  * "none" (world size 1) and "ddp": every rank keeps the whole model, fp32 weights and AdamW
+  * "none" (world size 1) and "ddp": every rank keeps the whole model, weights and AdamW
     moments; DDP averages the gradients over ranks in the last micro-batch's backward
-    (`no_sync` before). bf16 is autocast around the forward, the weights stay fp32.
+    (`no_sync` before). Precision "saved" computes in the checkpoint's own dtype (xr1-small:
+    fp32; the paper's presets: bf16 throughout, AdamW moments too); "bf16" is mixed: fp32
+    weights and moments, the forward autocast to bf16.
   * "fsdp": torch's `fully_shard` on each repeated layer (every nn.ModuleList entry) and on
     the whole: weights, gradients and AdamW moments are split over ranks, each layer gathered
     for its forward and backward. bf16 is FSDP's MixedPrecisionPolicy (bf16 compute, fp32
@@ -28,7 +30,7 @@ from .distributed import World
 from .state import load_optimizer, optimizer_tensors
 
 SHARDS = ("none", "ddp", "fsdp")
-PRECISIONS = ("fp32", "bf16")
+PRECISIONS = ("saved", "bf16")  # the checkpoint's own dtype throughout, or mixed bf16
 
 
 class _Closure(nn.Module):
@@ -56,7 +58,7 @@ class _Snapshot:
 
 class Engine:
     def __init__(self, model: nn.Module, world: World, shard: str = "none",
-                 precision: str = "fp32") -> None:
+                 precision: str = "saved") -> None:
         if shard not in SHARDS:
             raise ValueError(f"--shard {shard!r}: one of {SHARDS}")
         if precision not in PRECISIONS:
@@ -71,7 +73,9 @@ class Engine:
         if shard == "ddp":
             from torch.nn.parallel import DistributedDataParallel
 
-            self.root = DistributedDataParallel(self.root, device_ids=None)
+            # the gradients live in DDP's all-reduce buckets, not in a second copy beside them
+            self.root = DistributedDataParallel(self.root, device_ids=None,
+                                                gradient_as_bucket_view=True)
         elif shard == "fsdp":
             self._fully_shard()
 
@@ -94,8 +98,10 @@ class Engine:
 
     def run(self, fn: Callable[[], object]) -> object:
         """fn() through the wrapper (whose hooks gather, cast and reduce), bf16 autocast on."""
+        # FSDP casts the gathered weights and each layer's inputs; what runs outside the
+        # layers (the patch embedding, merger, heads: the root unit) needs autocast too
         cast = (torch.autocast(self.device_type, dtype=torch.bfloat16)
-                if self.precision == "bf16" and self.shard != "fsdp" else contextlib.nullcontext())
+                if self.precision == "bf16" else contextlib.nullcontext())
         with cast:
             return self.root(fn)
 
@@ -127,7 +133,8 @@ class Engine:
         return _Snapshot(self.model, {k.removeprefix("model."): v for k, v in full.items()})
 
     def optimizer_state(self, opt: torch.optim.Optimizer) -> tuple[dict, dict]:
-        """(tensors, meta) as state.optimizer_tensors writes them, by parameter number."""
+        """(tensors, meta) as state.optimizer_tensors writes them, by parameter number (FSDP:
+        a collective, complete on rank 0)."""
         if self.shard != "fsdp":
             return optimizer_tensors(opt)
         from torch.distributed.checkpoint.state_dict import (
@@ -137,6 +144,8 @@ class Engine:
 
         full = get_optimizer_state_dict(self.root, opt, options=StateDictOptions(
             full_state_dict=True, cpu_offload=True))
+        if not self.world.main:  # cpu_offload leaves the gathered state on rank 0 only
+            return {}, {}
         return optimizer_tensors(_numbered(full))
 
     def load_optimizer_state(self, opt: torch.optim.Optimizer, tensors: dict, meta: dict) -> None:

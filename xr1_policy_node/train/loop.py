@@ -63,7 +63,7 @@ class TrainOptions:
     freeze_embeddings: bool = False
     grad_accum: int = 1  # micro-batches per process per step (batch_size / (processes x this) each)
     shard: str = "none"  # "none" (DDP when there are several processes) or "fsdp" (engine.py)
-    precision: str = "fp32"  # "fp32", or "bf16": mixed precision, fp32 master weights
+    precision: str = "saved"  # "saved": the checkpoint's dtype; "bf16": mixed, fp32 master weights
 
 
 def lr_at(step: int, opt: TrainOptions) -> float:
