@@ -278,12 +278,13 @@ class FineTuner:
             while self.step < stop:
                 t0 = time.monotonic()
                 losses = self.train_step()
+                samples_per_s = opt.batch_size / max(time.monotonic() - t0, 1e-9)
                 self.step += 1
                 rec = {"step": self.step, "lr": lr_at(self.step - 1, opt), **losses}
                 if self.step % opt.val_every == 0 or self.step == opt.steps:
                     rec["val_mse"] = self.validate()
                 self.history.append(rec)
-                show.step(rec, opt.batch_size / max(time.monotonic() - t0, 1e-9))
+                show.step(rec, samples_per_s)
                 # every rank stops alike: when any rank's clock ran out
                 out_of_time = self._agreed_out_of_time(t_start)
                 if self.step % opt.ckpt_every == 0 or self.step == opt.steps or out_of_time:
