@@ -11,6 +11,7 @@ Topics besides the robot's (docs: sim_bridge/README.md):
   /sim/success    std_msgs/Bool    out, latched: the detector's verdict, on every change
   /sim/milestones std_msgs/String  out, latched: reached/grasped/lifted/placed JSON, on change
   /sim/stats      std_msgs/String  out, 1 Hz: command counters, rejections, frame drops, RTF
+  /sim/base_safety std_msgs/String out, latched (base_keep_out > 0): the keep-out's stops, on change
 The robot's model, /tf, /tf_static, odom and camera info: sim_bridge/robot_state.py.
 """
 
@@ -78,6 +79,9 @@ class SimBridgeNode(Node):
         self.pub_success = self.create_publisher(Bool, cfg.success_topic, LATCHED_QOS)
         self.pub_milestones = self.create_publisher(String, cfg.milestones_topic, LATCHED_QOS)
         self.pub_stats = self.create_publisher(String, cfg.stats_topic, 10)
+        self.pub_safety = (self.create_publisher(String, cfg.base_safety_topic, LATCHED_QOS)
+                           if self.sim.keep_out is not None else None)
+        self._last_safety: tuple[bool, int] | None = None
         self.pub_instruction = (
             self.create_publisher(String, cfg.instruction_topic, INSTRUCTION_QOS)
             if cfg.publish_instruction else None)
@@ -111,9 +115,10 @@ class SimBridgeNode(Node):
             from xr1_msgs.msg import ActionChunk
 
             from sim_bridge.expert import ScriptedExpert
+            from sim_bridge.expert_handover import HandoverExpert
             from xr1_msgs_py import CHUNK_QOS
 
-            self.expert = ScriptedExpert(self.sim)
+            self.expert = (HandoverExpert if cfg.task == "handover" else ScriptedExpert)(self.sim)
             self.expert.reset()
             self.pub_chunk = self.create_publisher(ActionChunk, cfg.action_chunk_topic, CHUNK_QOS)
 
@@ -225,6 +230,7 @@ class SimBridgeNode(Node):
                     next_chunk += chunk_period
                 ms_json = milestones.to_json()
                 success = milestones.success
+                safety = self.sim.keep_out.report() if self.sim.keep_out is not None else None
             if reset is not None:
                 self._publish_episode()
             self.pub_clock.publish(Clock(clock=sec_to_stamp(now)))
@@ -246,6 +252,8 @@ class SimBridgeNode(Node):
             if ms_json != self._last_milestones:
                 self._last_milestones = ms_json
                 self.pub_milestones.publish(String(data=ms_json))
+            if safety is not None:
+                self._publish_safety(safety, now)
             if success != self._last_success:
                 self._last_success = success
                 self.pub_success.publish(Bool(data=success))
@@ -288,6 +296,18 @@ class SimBridgeNode(Node):
         if self.pub_instruction is not None:
             self.pub_instruction.publish(String(data=spec.instruction))
         self.get_logger().info(f"episode {spec.episode_id}: '{spec.instruction}'")
+
+    def _publish_safety(self, report: dict, now: float) -> None:
+        """On each change of the keep-out's state: /sim/base_safety, and a warning per stop."""
+        key = (bool(report["stopped"]), int(report["stops"]))
+        if key == self._last_safety:
+            return
+        if self._last_safety is not None and key[1] > self._last_safety[1]:
+            self.get_logger().warning(
+                f"base keep-out: stopped the base {report['clearance']:.3f} m from the table "
+                f"(keep-out {report['keep_out']} m, stop {key[1]}) at sim time {now:.2f} s")
+        self._last_safety = key
+        self.pub_safety.publish(String(data=json.dumps({**report, "stamp": now}, sort_keys=True)))
 
     def _publish_stats(self) -> None:
         with self._lock:
