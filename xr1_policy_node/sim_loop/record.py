@@ -100,6 +100,10 @@ class DemoRecorder:
         self.opt = options or DemoOptions()
         self.sim = SimCore(cfg)
         experts = {"markov": MarkovExpert, "linear": LinearExpert, "min_jerk": ScriptedExpert}
+        if cfg.task == "handover":  # the whole robot's task has its own (Markov) expert
+            from sim_bridge.expert_handover import HandoverExpert
+
+            experts = {"markov": HandoverExpert}
         if self.opt.expert not in experts:
             raise ValueError(f"expert must be one of {sorted(experts)}, got {self.opt.expert!r}")
         self.expert = experts[self.opt.expert](self.sim)
@@ -119,6 +123,7 @@ class DemoRecorder:
         self._received: dict[str, int] = {}
         self._make_subscriptions()
         self._chunk_id = 0
+        self._twist_plan: tuple[float, np.ndarray] | None = None  # (start s, (H, 3) base twist)
         self._rng = np.random.default_rng(0)
         self.published: list[tuple[float, np.ndarray, np.ndarray]] = []  # (stamp, actions, ref q)
 
@@ -254,11 +259,13 @@ class DemoRecorder:
                 self._flush(expected, opt.frame_timeout_s)
                 frame += 1
                 next_frame += cam_period
+            self._drive_base()
             m = sim.step_control()
             if m.placed and success_at is None:
                 success_at = sim.time
             if success_at is not None and sim.time - success_at >= opt.settle_s:
                 break
+        self._twist_plan = None
         self.pub_milestones.publish(String(data=m.to_json()))
         sent(MILESTONES_TOPIC)
         self._flush(expected, opt.frame_timeout_s)
@@ -324,11 +331,25 @@ class DemoRecorder:
             acts[:, 7:10] += offset
         cols = np.flatnonzero(sim.index.position_mask)
         names = list(sim.index.position_joints)
-        q = self.ik.solve(acts, reference_q, sim.joint_positions()).positions
+        plan = self.ik.solve(acts, reference_q, sim.joint_positions())
+        q = plan.positions
         points = [TrajectoryPoint(list(q[i, cols]), (), (), (i + 1) * opt.action_dt)
                   for i in range(acts.shape[0])]
         if sim.submit_trajectory(names, points) is None:
             raise RuntimeError(f"expert trajectory rejected: {sim.rejections.last_reason}")
+        if np.any(plan.base_twist):  # the chunk drives the base: its twist step by step
+            self._twist_plan = (sim.time, plan.base_twist)
+        elif self._twist_plan is not None:
+            self._twist_plan = None
+            sim.submit_twist(0.0, 0.0, 0.0)
+
+    def _drive_base(self) -> None:
+        """The executing chunk's base twist of this control period on the sim's cmd_vel."""
+        if self._twist_plan is None:
+            return
+        start, twist = self._twist_plan
+        i = min(int((self.sim.time - start) / self.opt.action_dt + 1e-9), len(twist) - 1)
+        self.sim.submit_twist(*(float(v) for v in twist[i]))
 
     def close(self) -> None:
         import rclpy
