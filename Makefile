@@ -122,6 +122,39 @@ eval-small-derived: setup  ## build/xr1-small-derived and checkpoints/xr1-small 
 	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 200:220 --phrasings all --out build/eval_small_derived/chunk_run1
 	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 220:240 --phrasings all --out build/eval_small_derived/chunk_run2
 
+# The handover task (config/sim_whole.yaml, issue 36): the base drives to the table, one arm
+# picks, hands the cube to the other, which places it. Its expert through the node's executor
+# runtime in lock step, two runs of 20 seeds (each run's episodes in order: a seed's scene is
+# drawn from (seed, episode id)), with the base path figures -> build/eval_whole
+eval-whole: setup ## the handover task's expert through the node, 2 x 20 seeds in lock step, milestones and base tracking -> build/eval_whole
+	$(PY) -m xr1_policy_node.eval.expert_lockstep --sim-config config/sim_whole.yaml --seeds 0:20 --out build/eval_whole/expert_0_20.json
+	$(PY) -m xr1_policy_node.eval.expert_lockstep --sim-config config/sim_whole.yaml --seeds 20:40 --out build/eval_whole/expert_20_40.json
+
+# Demonstrations of the handover task (HandoverExpert, 2 processes; existing bags are kept, so
+# a killed run goes on where it stopped)
+record-whole: setup ## record 240 handover-task demos (2 processes, resumable) -> build/demos_whole
+	$(PY) -m xr1_policy_node.data record --sim-config config/sim_whole.yaml --seeds 3000:3240 \
+	  --noise 0.01 --workers 2 --out build/demos_whole
+
+# The handover task's policy, from the served checkpoint, in resumable stages (each --out holds
+# its resumable state; --max-minutes ends a stage cleanly for the next session to go on). Its
+# own norm stats: the earlier demos never move the base or the waist, so theirs are zero there.
+# Not run yet (hours on the 2-core machine); evaluate with
+#   python -m xr1_policy_node.eval.lockstep --checkpoint build/xr1-whole --sim-config config/sim_whole.yaml --episode-s 60
+train-whole: record-whole ## record, then train xr1-whole in two resumable stages -> build/xr1-whole
+	# stage 1, the skill: the whole episode, the first frames (the drive) drawn more often
+	$(PY) -m xr1_policy_node.train --data build/demos_whole --init checkpoints/xr1-small-full \
+	  --out build/train_whole/run_skill --cache build/train_whole/cache --steps 8000 --batch-size 16 \
+	  --lr 5e-4 --seed 0 --ckpt-every 500 --val-every 500 --val-episodes 8 --keep-every 2000 \
+	  --max-minutes 55 --early-frames 8 --early-weight 6 --freeze-embeddings
+	# stage 2, noise 1 and the prefix as served (train-small's stage 4)
+	$(PY) -m xr1_policy_node.train --data build/demos_whole --norm-from-init \
+	  --init build/train_whole/run_skill/last --out build/train_whole/run_sample \
+	  --cache build/train_whole/cache --steps 2000 --batch-size 16 --lr 3e-4 --seed 3 \
+	  --ckpt-every 500 --val-every 500 --val-episodes 8 --max-minutes 55 --early-frames 8 \
+	  --early-weight 6 --freeze-embeddings --flow-prediction sample --loss release \
+	  --prefix-source executed --prefix-ease 10 --export build/xr1-whole --export-noise-scale 1
+
 lint: setup       ## ruff, and the import layers of pyproject.toml ([tool.importlinter], docs/ARCHITECTURE.md)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/lint-imports
