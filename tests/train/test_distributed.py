@@ -7,6 +7,7 @@
     uninterrupted run computed; a resume that would change the micro-batch size is refused;
   * the same run sharded (FSDP) computes the same losses, and its checkpoint resumes in one
     process;
+  * `torchrun -m xr1_policy_node.train` on a demo bag computes what the plain command does;
   * a rank whose step raises (a NaN in its samples) or that dies (SIGKILL) ends every rank
     with a nonzero exit and a message naming the failure, well within the group's timeout,
     and the last checkpoint stays loadable.
@@ -127,18 +128,30 @@ def _one_process(init: Path, out: Path, grad_accum: int, steps: int = STEPS) -> 
     return FineTuner(init, arrays, train_idx, val_idx, norm, out, options(args))
 
 
+CLI_ARGS = ("--steps", "3", "--batch-size", "4", "--val-episodes", "0", "--include-failed",
+            "--ckpt-every", "2")
+
+
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    """Every 2-process run, started at once: uninterrupted, killed mid-run, a rank that raises,
-    a rank that dies. Returns their directories and (exit code, output, exit time)."""
+def runs(tmp_path_factory, tiny_demo):
+    """Every 2-process run, started at once: uninterrupted, killed mid-run, FSDP killed
+    mid-run, a rank that raises, a rank that dies, and the CLI on a demo bag. Returns their
+    directories and (exit code, output, exit time)."""
     torch.set_num_threads(1)
     root = tmp_path_factory.mktemp("dist")
     init = init_small_checkpoint(root / "init", seed=3, instructions=list(INSTRUCTIONS),
                                  tokenizer="words")
-    dirs = {name: root / name for name in ("whole", "killed", "fsdp", "raises", "dies")}
+    dirs = {name: root / name for name in ("whole", "killed", "fsdp", "raises", "dies", "cli")}
     for d in dirs.values():
         d.mkdir()
-    procs = {"whole": _torchrun(init, dirs["whole"]),
+    cli = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
+           "-m", "xr1_policy_node.train", "--data", str(tiny_demo[0]), "--init", str(init),
+           "--out", str(dirs["cli"]), "--cache", str(root / "cli_cache"), *CLI_ARGS]
+    with open(dirs["cli"].with_suffix(".log"), "w") as log:
+        cli_run = _timed(subprocess.Popen(cli, env=_env(), stdout=log, stderr=subprocess.STDOUT,
+                                          start_new_session=True))
+    procs = {"cli": cli_run,
+             "whole": _torchrun(init, dirs["whole"]),
              "killed": _torchrun(init, dirs["killed"], "--pause-after", "3"),
              "fsdp": _torchrun(init, dirs["fsdp"], "--pause-after", "3", "--shard", "fsdp"),
              "raises": _torchrun(init, dirs["raises"], "--poison-step", "3"),
@@ -229,6 +242,25 @@ def test_a_sharded_run_computes_the_same_and_resumes_on_one_process(runs, tmp_pa
     print(f"FSDP then 1 process vs DDP: max relative loss difference "
           f"{_max_loss_diff(one.history, whole):.2e}, weights {weight_diff:.2e}")
     assert weight_diff <= FSDP_WEIGHT_TOL
+
+
+def test_the_cli_under_torchrun_trains_as_one_process_does(runs, tmp_path, tiny_demo):
+    """`torchrun -m xr1_policy_node.train` on a demo bag: rank 0 builds the cache and writes
+    the run; the plain command with --grad-accum 2 (the same micro-batches) computes the same."""
+    from xr1_policy_node.train.__main__ import main
+
+    init, dirs, done = runs
+    rc, out, _ = done["cli"]
+    assert rc == 0, out[-3000:]
+    assert "2 process(es) on cpu, ddp, saved, micro-batches of 2" in out
+    assert (dirs["cli"] / "tensorboard").is_dir() and (dirs["cli"] / "loss.png").is_file()
+    cache = dirs["cli"].parent / "cli_cache"
+    assert (cache / "index.json").is_file()  # built by rank 0, read by both
+    one = tmp_path / "one"
+    assert main(["--data", str(tiny_demo[0]), "--init", str(init), "--out", str(one),
+                 "--cache", str(cache), "--grad-accum", "2", *CLI_ARGS]) == 0
+    two = json.loads((dirs["cli"] / "history.json").read_text())
+    assert _max_loss_diff(json.loads((one / "history.json").read_text()), two) <= TOL
 
 
 def _stamps(out: str) -> dict[int, float]:
