@@ -73,9 +73,12 @@ class Engine:
         if shard == "ddp":
             from torch.nn.parallel import DistributedDataParallel
 
-            # the gradients live in DDP's all-reduce buckets, not in a second copy beside them
+            # the gradients live in DDP's all-reduce buckets, not in a second copy beside them;
+            # a trainable weight may go unused by a step's loss (an untied LM head, xr1-10b's,
+            # without view questions): DDP then has to look for it, or its next step raises
             self.root = DistributedDataParallel(self.root, device_ids=None,
-                                                gradient_as_bucket_view=True)
+                                                gradient_as_bucket_view=True,
+                                                find_unused_parameters=True)
         elif shard == "fsdp":
             self._fully_shard()
 
