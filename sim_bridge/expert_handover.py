@@ -46,7 +46,8 @@ APPROACH = 0.12  # m above the grasp
 LIFT = 0.15  # m above the grasp
 CARRY_CLEARANCE = 0.12  # m above the bin rim
 RELEASE = 0.03  # m of B's EE above the bin floor
-RETREAT = 0.10  # m up after a release
+RETREAT = 0.10  # m up after B's release
+A_AWAY = (0.10, 0.03)  # m towards A's side, m up: A's move off the cube after the handover
 WAIST_PLACE = 0.3  # rad the waist turns towards the bin for the place
 
 SPEED, SLOW, ROT_SPEED, GRIP_RATE = 0.25, 0.07, 1.2, 0.08  # m/s, m/s, rad/s, m/s
@@ -238,6 +239,9 @@ def plan_handover(arm_a: str, home: dict[str, EEPose], grips: dict[str, float],
     a_home = (home_w[arm_a].pos, home_w[arm_a].rot, op)
     A, B = (arm_a,), (arm_b,)
     hold_a = (hand, a_hand, shut)
+    # A's open fingers slide off the cube towards A's side (straight up is out of reach for a
+    # top-down hand that high), a little up
+    a_away = hand + dock[:3, 1] * side_a * A_AWAY[0] + np.array([0.0, 0.0, A_AWAY[1]])
     stages = [
         Stage("drive", {a: ArmGoal(home[a], grips.get(a, op)) for a in SIDES}, (), drive=True),
         Stage("approach", goals((above, rot_grasp, op), b_home), A),
@@ -248,7 +252,7 @@ def plan_handover(arm_a: str, home: dict[str, EEPose], grips: dict[str, float],
         Stage("b_approach", goals(hold_a, (b_take, b_hand, op), speed_b=SLOW), B),
         Stage("b_close", goals(hold_a, (b_take, b_hand, shut)), B, fingers=arm_b),
         Stage("a_open", goals((hand, a_hand, op), (b_take, b_hand, shut)), A, fingers=arm_a),
-        Stage("a_retreat", goals((hand + [0, 0, RETREAT], a_hand, op), (b_take, b_hand, shut),
+        Stage("a_retreat", goals((a_away, a_hand, op), (b_take, b_hand, shut),
                                  SLOW), A),
         Stage("carry", goals(a_home, (over, b_down, shut)), A + B, waist=waist_place),
         Stage("lower", goals(a_home, (release, b_down, shut), speed_b=SLOW), B,

@@ -200,3 +200,73 @@ def test_bridge_reports_keep_out_stops_on_its_topic():
         if rclpy.ok():
             rclpy.try_shutdown()
     assert "base keep-out: stopped the base" in log
+
+
+def test_an_instruction_naming_an_absent_colour_stays_within_limits(cfg, tmp_path):
+    """'put the blue cube in the bin' on the handover scene, served by a model that answers
+    with noise (a tiny random checkpoint, actions denormalised with std 1: twists of metres per
+    second, EE jumps of metres) through the node's combined runtime in lock step: every command
+    within robot.yaml's limits, no twist the bridge would reject, the base never inside the
+    keep-out."""
+    from sim_bridge.commands import TrajectoryPoint
+    from sim_bridge.render import CameraRenderer
+    from xr1_policy_node.kinematics import RobotDescription
+    from xr1_policy_node.kinematics.names import CAMERAS
+    from xr1_policy_node.model import get_preset, init_checkpoint
+    from xr1_policy_node.runtime.config import NodeConfig
+    from xr1_policy_node.runtime.controller import Controller
+    from xr1_policy_node.runtime.inline_worker import InlineWorker
+    from xr1_policy_node.runtime.jobs import PolicySpec
+    from xr1_policy_node.runtime.motion import MotionStage
+    from xr1_policy_node.runtime.supervisor import WorkerSupervisor
+
+    robot_yaml = str(cfg.resolve(cfg.robot_yaml))
+    desc = RobotDescription.load(robot_yaml)
+    ckpt = str(tmp_path / "noisy")
+    init_checkpoint(get_preset("tiny").replace(state_dim=desc.state_layout.dim,
+                                               action_dim=desc.action_layout.dim), 0, ckpt,
+                    action_std=1.0)
+    sim = SimCore(cfg)
+    renderer = CameraRenderer(sim.model, cfg.camera_width, cfg.camera_height, dict(CAMERAS))
+    node_cfg = NodeConfig(worker="thread", checkpoint=ckpt, image_width=cfg.camera_width,
+                          image_height=cfg.camera_height)
+    clock = [0.0]
+    worker = InlineWorker(PolicySpec(robot_description=robot_yaml, checkpoint=ckpt, device="cpu"),
+                          lambda: clock[0], 0.1)
+    ctl = Controller(node_cfg, MotionStage(desc, node_cfg.control_dt),
+                     WorkerSupervisor(lambda: worker, 10.0, 120.0))
+    names = list(sim.index.position_joints)
+    pidx = desc.indices(tuple(names))
+    lo, hi = np.array(desc.limits.lower)[pidx], np.array(desc.limits.upper)[pidx]
+    vmax = np.array(desc.safety.base_vel)
+    sim.reset(seed=5)
+    t0 = clock[0] = sim.time
+    ctl.tick(t0)
+    ctl.on_instruction(b"put the blue cube in the bin", t0)
+    next_frame, twists, clearance = t0, [], []
+    try:
+        while sim.time - t0 < 3.0:
+            t = clock[0] = sim.time
+            ctl.on_joint_state(sim.joint_positions(), t, t)
+            if t >= next_frame - 1e-9:
+                for key, image in renderer.render(sim.snapshot()).items():
+                    ctl.on_image(key, image, t, t)
+                next_frame += 1.0 / cfg.camera_rate_hz
+            cmd = ctl.tick(t)
+            if cmd is not None:
+                q = cmd.positions[pidx]
+                assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
+                twists.append(np.asarray(cmd.base_twist))
+                sim.submit_trajectory(names, [TrajectoryPoint(list(q), list(cmd.velocities[pidx]),
+                                                              (), 0.02)], start_time=t)
+                sim.submit_twist(*(float(v) for v in cmd.base_twist))
+            sim.step_control()
+            clearance.append(sim.keep_out.clearance)
+    finally:
+        renderer.close()
+    twists = np.array(twists)
+    assert len(twists) > 150 and np.abs(twists).max() > 0.05  # the noise did drive the base
+    assert np.all(np.abs(twists) <= vmax + 1e-9)
+    assert sim.rejections.total == 0, sim.rejections.counts
+    assert min(clearance) >= cfg.base_keep_out - 0.005
+    assert ctl.status(sim.time).clamps_total > 0  # the node clamped what the model asked
