@@ -140,6 +140,7 @@ def test_arrived_once_the_base_is_at_the_table(sim):
     assert sim.keep_out.stops == 0  # the expert's approach stays outside the keep-out
 
 
+@pytest.mark.slow
 def test_the_expert_through_the_executor_runtime_hands_over_and_places(cfg):
     """One seeded episode (about 35 s of sim time): the bridge's expert chunks -> the node's
     Controller (executor: IK in the worker, scheduler, smoothers, safety guard) -> the sim, on
@@ -202,6 +203,7 @@ def test_bridge_reports_keep_out_stops_on_its_topic():
     assert "base keep-out: stopped the base" in log
 
 
+@pytest.mark.slow
 def test_an_instruction_naming_an_absent_colour_stays_within_limits(cfg, tmp_path):
     """'put the blue cube in the bin' on the handover scene, served by a model that answers
     with noise (a tiny random checkpoint, actions denormalised with std 1: twists of metres per

@@ -36,6 +36,9 @@ PY = sys.executable
 TINY_ACTION_STD = 0.02
 
 
+WHOLE_SIM_CONFIG = "config/sim_whole.yaml"  # --task whole
+
+
 def make_tiny_checkpoint(out: str, robot_yaml: str | None = None, seed: int = 0) -> str:
     """A tiny random checkpoint shaped for the robot (state/action dims from robot.yaml).
 
@@ -126,6 +129,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=60.0,
                     help="wall seconds to run after the instruction (it stops at success; the "
                          "first chunks after start-up are slow, and a seed needs 11-20 s of sim time)")
+    ap.add_argument("--task", choices=("pick_place", "whole"), default="pick_place",
+                    help="whole: the handover task (config/sim_whole.yaml: drive, pick, hand "
+                         "over, place) run by the bridge's expert through the node in split mode "
+                         "(executor role); no checkpoint")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--instruction", help="default: the instruction of the sim's task")
     ap.add_argument("--viz", action="store_true",
@@ -137,21 +144,28 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="xr1_demo_"))
     ckpt, sim_cfg, node_cfg = args.checkpoint, served.SIM_CONFIG, served.NODE_CONFIG
-    if args.tiny:
+    if args.task == "whole":
+        ckpt = ""  # the bridge's expert makes the chunks
+        args.duration = max(args.duration, 150.0)  # about 40 s of sim time at the real-time pace
+    elif args.tiny:
         ckpt = str(work / "tiny_checkpoint")
         print(f"[demo] a tiny random checkpoint (seed 0) in {ckpt}", flush=True)
         make_tiny_checkpoint(ckpt)
     elif not ckpt:
         ckpt = str(ROOT / served.CHECKPOINT)
         print(f"[demo] serving the committed {ckpt}", flush=True)
+    bridge_extra, policy = [], ["--checkpoint", ckpt]
+    if args.task == "whole":  # the expert's chunks on /xr1/action_chunk, the node executes them
+        sim_cfg, bridge_extra, policy = WHOLE_SIM_CONFIG, ["--expert"], ["--role", "executor"]
+        print("[demo] the handover task: the bridge's expert, the node in the executor role",
+              flush=True)
     sim_cfg, node_cfg = args.sim_config or sim_cfg, args.node_config or node_cfg
     monitor = Monitor()
     exit_on_signals()  # SIGTERM stops the bridge and the node too, as Ctrl-C does
     bridge = _start("sim_bridge", [PY, "-m", "sim_bridge", "--config", sim_cfg,
-                                               "--seed", str(args.seed)], work)
+                                               "--seed", str(args.seed), *bridge_extra], work)
     node = _start("xr1_policy_node", [PY, "-m", "xr1_policy_node", "--config",
-                                                node_cfg, "--checkpoint", ckpt,
-                                                *args.node_arg], work)
+                                                node_cfg, *policy, *args.node_arg], work)
     viewer = _start_viewer(args.viz_port, work) if args.viz else None
     rc = 0
     try:
