@@ -34,6 +34,9 @@ def viewer_url(port: int, grpc_uri: str) -> str:
 def check_port(port: int, what: str) -> str:
     """'' when `port` can be listened on, else the one line that says why not."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        # As servers bind: connections of a server that just stopped (TIME_WAIT) do not count,
+        # a socket listening there does.
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind(("0.0.0.0", port))
         except OSError as e:
@@ -55,6 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--save", metavar="FILE.rrd", help="write a recording instead of serving")
     ap.add_argument("--duration", type=float,
                     help="--live: stop after this many seconds (default: until Ctrl-C)")
+    ap.add_argument("--jpeg-quality", type=int, default=0,
+                    help="store camera images as JPEG of this quality (1-100): a tenth of the "
+                         "memory for long live sessions; 0 (default): raw")
     ap.add_argument("--memory-limit", default="2GiB",
                     help="data the server keeps for late viewers (oldest dropped first)")
     args = ap.parse_args(argv)
@@ -85,15 +91,15 @@ def main(argv: list[str] | None = None) -> int:
                             server_memory_limit=args.memory_limit)
         rr.serve_web_viewer(web_port=args.port, open_browser=False, connect_to=uri)
         print(f"viz: open {viewer_url(args.port, uri)}", flush=True)
-    logger = RerunLogger()
+    logger = RerunLogger(jpeg_quality=args.jpeg_quality)
     stop = {"now": False}
 
     def leave(signum, _frame) -> None:
         stop["now"] = True
-        if signum == signal.SIGINT:
-            raise KeyboardInterrupt
+        raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, leave)
+    signal.signal(signal.SIGINT, leave)
     try:
         if args.bag is not None:
             from xr1_policy_node.viz.sources import read_bag

@@ -7,7 +7,7 @@ when it was received; node clock, so sim time under the sim). Topics it does not
 ignored, so a bag without the plan topics shows what it has.
 
 Entities (what the blueprint in `layout.py` lays out):
-  cameras/<key>                 the three camera streams (JPEG-compressed, as rerun stores them)
+  cameras/<key>                 the three camera streams (raw, or JPEG with --jpeg-quality)
   world/robot                   the robot as its TF tree: a bone from each frame's parent to it,
                                 in the tree's root (odom), at most every TF_PERIOD_S
   robot_description             the URDF's text
@@ -34,7 +34,6 @@ from xr1_policy_node.viz.tf_buffer import TfBuffer, homogeneous
 CAMERA_KEYS = ("ego", "left_wrist", "right_wrist")
 ARMS = ("left", "right")
 TIMELINE = "ros_time"
-JPEG_QUALITY = 80
 # Colours of the paths (RGB): planned as the markers draw them, executed paler.
 PLAN_RGB = {"left": (38, 140, 255), "right": (255, 140, 26)}
 EXECUTED_RGB = {"left": (150, 210, 255), "right": (255, 210, 150)}
@@ -55,8 +54,11 @@ def stamp_of(msg, fallback: float) -> float:
 class RerunLogger:
     """Logs one robot's messages into the current rerun recording."""
 
-    def __init__(self, recording: rr.RecordingStream | None = None) -> None:
+    def __init__(self, recording: rr.RecordingStream | None = None, jpeg_quality: int = 0) -> None:
+        """`jpeg_quality`: 1..100 stores the camera images as JPEG (a tenth of the memory, but
+        the page decodes each frame it shows, slowly without a GPU); 0 stores them raw."""
         self.rec = recording
+        self.jpeg_quality = jpeg_quality
         self._mode = ""
         self._faults: tuple[str, ...] = ()
         self._urdf = ""
@@ -115,8 +117,8 @@ class RerunLogger:
     # ------------------------------------------------------------------ handlers
     def _image(self, name: str, msg, t: float) -> None:
         key = name.split("/")[1]
-        img = image_to_numpy(msg, "rgb8")
-        self._log(f"cameras/{key}", rr.Image(np.ascontiguousarray(img)).compress(JPEG_QUALITY))
+        img = rr.Image(np.ascontiguousarray(image_to_numpy(msg, "rgb8")))
+        self._log(f"cameras/{key}", img.compress(self.jpeg_quality) if self.jpeg_quality else img)
 
     def _robot(self, name: str, msg, t: float) -> None:
         if msg.data == self._urdf:

@@ -100,8 +100,12 @@ class LiveSource:
 
         self._log = log
         self._names = NamespaceFilter(namespace)
+        from rclpy.signals import SignalHandlerOptions
+
         self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
+        # Ctrl-C / SIGTERM are the viewer's (KeyboardInterrupt), not rclpy's: its handler
+        # would stop only its default context and leave this loop spinning.
+        rclpy.init(context=self.ctx, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("xr1_viz", context=self.ctx,
                                       start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.ctx)
