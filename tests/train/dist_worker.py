@@ -16,6 +16,7 @@ import os
 import signal
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -47,6 +48,24 @@ def synthetic(seed: int = 0) -> SampleArrays:
         action_mask=np.ones(19, bool), episode=np.repeat(np.arange(EPISODES), PER_EPISODE).astype(np.int32),
         instructions=[INSTRUCTIONS[e % 2] for e in range(EPISODES)],
         sources=[f"synthetic_{e}" for e in range(EPISODES)])
+
+
+def untied_checkpoint(out: Path) -> Path:
+    """xr1-small with its own LM head (not the embedding's, as xr1-10b): no loss of this
+    training uses it, so DDP must look for unused parameters."""
+    from xr1_policy_node.model.checkpoint import save_checkpoint
+    from xr1_policy_node.model.modeling import XR1Model
+    from xr1_policy_node.model.norm import NormStats
+    from xr1_policy_node.train.preset import build_tokenizer, small_config
+
+    tok = build_tokenizer(" ".join(INSTRUCTIONS))
+    cfg = small_config(vocab_size=len(tok))
+    cfg = cfg.replace(vlm={**cfg.vlm, "tie_word_embeddings": False})
+    torch.manual_seed(3)
+    model = XR1Model(cfg)
+    assert not model.tied
+    return save_checkpoint(out, model, NormStats.identity(cfg.state_dim, cfg.chunk_size,
+                                                           cfg.action_dim), tok)
 
 
 def options(args: argparse.Namespace) -> TrainOptions:

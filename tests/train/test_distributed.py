@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from dist_worker import INSTRUCTIONS, options, split, synthetic
+from dist_worker import INSTRUCTIONS, options, split, synthetic, untied_checkpoint
 from safetensors.torch import load_file
 
 from xr1_policy_node.data.dataset import norm_stats
@@ -135,13 +135,14 @@ CLI_ARGS = ("--steps", "3", "--batch-size", "4", "--val-episodes", "0", "--inclu
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory, tiny_demo):
     """Every 2-process run, started at once: uninterrupted, killed mid-run, FSDP killed
-    mid-run, a rank that raises, a rank that dies, and the CLI on a demo bag. Returns their
+    mid-run, a rank that raises, a rank that dies, the CLI on a demo bag, a model with an unused weight. Returns their
     directories and (exit code, output, exit time)."""
     torch.set_num_threads(1)
     root = tmp_path_factory.mktemp("dist")
     init = init_small_checkpoint(root / "init", seed=3, instructions=list(INSTRUCTIONS),
                                  tokenizer="words")
-    dirs = {name: root / name for name in ("whole", "killed", "fsdp", "raises", "dies", "cli")}
+    dirs = {name: root / name for name in ("whole", "killed", "fsdp", "raises", "dies", "cli",
+                                           "untied")}
     for d in dirs.values():
         d.mkdir()
     cli = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
@@ -155,7 +156,9 @@ def runs(tmp_path_factory, tiny_demo):
              "killed": _torchrun(init, dirs["killed"], "--pause-after", "3"),
              "fsdp": _torchrun(init, dirs["fsdp"], "--pause-after", "3", "--shard", "fsdp"),
              "raises": _torchrun(init, dirs["raises"], "--poison-step", "3"),
-             "dies": _torchrun(init, dirs["dies"], "--die-after", "3")}
+             "dies": _torchrun(init, dirs["dies"], "--die-after", "3"),
+             "untied": _torchrun(untied_checkpoint(root / "untied_init"), dirs["untied"],
+                                 "--steps", "2")}
     # the killed run: SIGKILL to torchrun and both ranks once both have done step 3 (step 2
     # checkpointed, step 3 not)
     deadline = time.monotonic() + LAUNCH_S
@@ -261,6 +264,14 @@ def test_the_cli_under_torchrun_trains_as_one_process_does(runs, tmp_path, tiny_
                  "--cache", str(cache), "--grad-accum", "2", *CLI_ARGS]) == 0
     two = json.loads((dirs["cli"] / "history.json").read_text())
     assert _max_loss_diff(json.loads((one / "history.json").read_text()), two) <= TOL
+
+
+def test_ddp_trains_a_model_with_a_weight_no_loss_uses(runs):
+    """An untied LM head (xr1-10b's) gets no gradient here; DDP's next step would raise."""
+    _, dirs, done = runs
+    rc, out, _ = done["untied"]
+    assert rc == 0, out[-3000:]
+    assert [h["step"] for h in _history(dirs["untied"])] == [1, 2]
 
 
 def _stamps(out: str) -> dict[int, float]:
