@@ -124,11 +124,15 @@ eval-small-derived: setup  ## build/xr1-small-derived and checkpoints/xr1-small 
 
 # The handover task (config/sim_whole.yaml, issue 36): the base drives to the table, one arm
 # picks, hands the cube to the other, which places it. Its expert through the node's executor
-# runtime in lock step, two runs of 20 seeds (each run's episodes in order: a seed's scene is
-# drawn from (seed, episode id)), with the base path figures -> build/eval_whole
-eval-whole: setup ## the handover task's expert through the node, 2 x 20 seeds in lock step, milestones and base tracking -> build/eval_whole
-	$(PY) -m xr1_policy_node.eval.expert_lockstep --sim-config config/sim_whole.yaml --seeds 0:20 --out build/eval_whole/expert_0_20.json
-	$(PY) -m xr1_policy_node.eval.expert_lockstep --sim-config config/sim_whole.yaml --seeds 20:40 --out build/eval_whole/expert_20_40.json
+# runtime in lock step, four runs of 10 seeds (each run's episodes in order: a seed's scene is
+# drawn from (seed, episode id)), with the base path figures -> build/eval_whole. The runs are
+# independent: `make -j4 eval-whole` runs them side by side.
+WHOLE_RUNS = 0_10 10_20 20_30 30_40
+eval-whole: $(foreach r,$(WHOLE_RUNS),build/eval_whole/expert_$(r).json) ## the handover task's expert through the node, 4 x 10 seeds in lock step, milestones and base tracking -> build/eval_whole
+	$(PY) -m xr1_policy_node.sim_loop.eval.expert_lockstep --merge $^
+build/eval_whole/expert_%.json: setup
+	$(PY) -m xr1_policy_node.eval.expert_lockstep --sim-config config/sim_whole.yaml \
+	  --seeds $(subst _,:,$*) --out $@
 
 # Demonstrations of the handover task (HandoverExpert, 2 processes; existing bags are kept, so
 # a killed run goes on where it stopped)

@@ -2,7 +2,8 @@
 -> /xr1/action_chunk -> the policy node (executor role) -> the sim, over DDS on sim time.
 
 Not a `*_bench.py` (it takes minutes): `python bench/whole_expert_split.py [N] [SPEED]`, N seeded
-episodes (default 2; seeds 0..N-1 in one bridge, so episode k draws (k, k + 1)). Prints each
+episodes (default 2; seeds 0..N-1 in one bridge, so episode k draws (k, k + 1)), each given
+300 s of wall time. Prints each
 episode's milestones (the latched /sim/milestones at its end), its wall time and the node's
 chunk counters. The 40-seed figure is lock step: `make eval-whole`.
 """
@@ -24,7 +25,7 @@ PY = sys.executable
 MILESTONES = ("arrived", "grasped", "both_held", "handed_over", "placed")
 
 
-def run(n: int = 2, speed: float = 1.0, timeout_s: float = 120.0) -> dict:
+def run(n: int = 2, speed: float = 1.0, timeout_s: float = 300.0) -> dict:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import String
@@ -42,7 +43,9 @@ def run(n: int = 2, speed: float = 1.0, timeout_s: float = 120.0) -> dict:
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     nd = rclpy.create_node("xr1_whole_split", context=ctx)
-    state: dict = {"milestones": None, "status": None, "task": None}
+    state: dict = {"milestones": None, "status": None, "task": None, "stats": {}}
+    nd.create_subscription(String, "/sim/stats", lambda m: state.update(stats=json.loads(m.data)),
+                           10)
     nd.create_subscription(String, "/sim/milestones",
                            lambda m: state.update(milestones=json.loads(m.data)), qos.LATCHED_QOS)
     nd.create_subscription(String, "/sim/task", lambda m: state.update(task=json.loads(m.data)),
@@ -74,7 +77,9 @@ def run(n: int = 2, speed: float = 1.0, timeout_s: float = 120.0) -> dict:
             ep = {"seed": seed, "side": (state["task"] or {}).get("side"),
                   "success": bool(m.get("placed")), "wall_s": round(time.monotonic() - t0, 1),
                   "success_at_sim_s": m.get("first_success_time"),
-                  "milestones": [k for k in MILESTONES if m.get(k)]}
+                  "milestones": [k for k in MILESTONES if m.get(k)],
+                  "real_time_factor": state["stats"].get("real_time_factor"),
+                  "keep_out_stops": state["stats"].get("keep_out_stops")}
             episodes.append(ep)
             print(json.dumps(ep), flush=True)
     finally:

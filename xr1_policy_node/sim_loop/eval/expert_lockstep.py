@@ -210,6 +210,8 @@ def run_episode(sim, expert, ctl, clock, seed: int, opt: ExpertLockstepOptions,
 def summary(outcomes: list[ExpertOutcome], robot_limits: tuple[float, float, float]) -> str:
     """Markdown: success, time to success, how many episodes reached each milestone, the
     failures' last phase, and the base path (median and worst over the episodes)."""
+    if not outcomes:
+        return "no episodes"
     ok = [o for o in outcomes if o.success]
     failed = [o for o in outcomes if not o.success]
     lines = ["| episodes | success | mean s to success | " + " | ".join(WHOLE_MILESTONES)
@@ -235,6 +237,24 @@ def summary(outcomes: list[ExpertOutcome], robot_limits: tuple[float, float, flo
     return "\n".join(lines)
 
 
+def _base_limits() -> tuple[float, ...]:
+    from xr1_policy_node.kinematics import RobotDescription
+    from xr1_policy_node.paths import resolve_path
+
+    desc = RobotDescription.load(str(resolve_path("config/robots/xr1_bimanual/robot.yaml")))
+    return tuple(float(v) for v in desc.safety.base_vel)
+
+
+def load_outcomes(paths: list[str]) -> list[ExpertOutcome]:
+    """The outcomes of --out files, in the order given."""
+    out = []
+    for path in paths:
+        for o in json.loads(Path(path).read_text())["outcomes"]:
+            o = dict(o, base=BasePath(**o["base"]), faults=tuple(o["faults"]))
+            out.append(ExpertOutcome(**o))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m xr1_policy_node.eval.expert_lockstep",
                                 description=__doc__.split("\n\n")[0])
@@ -244,15 +264,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--latency", type=float, default=ExpertLockstepOptions.latency_s)
     p.add_argument("--episode-s", type=float, default=ExpertLockstepOptions.episode_s)
     p.add_argument("--out", default="", help="write the outcomes as JSON here")
+    p.add_argument("--merge", nargs="+", metavar="JSON",
+                   help="run nothing: the summary of the outcomes in these --out files")
     a = p.parse_args(argv)
+    if a.merge:
+        print(summary(load_outcomes(a.merge), _base_limits()))
+        return 0
     opt = ExpertLockstepOptions(a.sim_config, a.node_config, parse_seeds(a.seeds), a.latency,
                                 a.episode_s)
     outcomes = evaluate(opt)
-    from xr1_policy_node.kinematics import RobotDescription
-    from xr1_policy_node.paths import resolve_path
-
-    desc = RobotDescription.load(str(resolve_path("config/robots/xr1_bimanual/robot.yaml")))
-    print(summary(outcomes, tuple(float(v) for v in desc.safety.base_vel)))
+    print(summary(outcomes, _base_limits()))
     if a.out:
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
         Path(a.out).write_text(json.dumps({"options": asdict(opt),
