@@ -200,10 +200,30 @@ def test_two_processes_compute_the_losses_of_one(runs, tmp_path):
     assert _rel(other.history[0]["total"], one.history[0]["total"]) > 100 * TOL
 
 
+def _ranks_alive(out: Path) -> list[int]:
+    """Pids of the worker processes still running for the run writing `out`."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        try:
+            cmd = (proc / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if str(WORKER).encode() in cmd and str(out).encode() in cmd:
+            pids.append(int(proc.name))
+    return pids
+
+
 def test_a_killed_run_resumes_on_two_processes_or_on_one(runs, tmp_path):
     init, dirs, done = runs
     killed, whole = dirs["killed"], _history(dirs["whole"])
     assert done["killed"][0] == -signal.SIGKILL
+    # torchrun's ranks run in sessions of their own: killed with the launcher's group they are
+    # not, and end by themselves once their launcher is gone (train/distributed.py), in ~1 s
+    wait_s = 30.0
+    deadline = time.monotonic() + wait_s
+    while _ranks_alive(killed) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _ranks_alive(killed), f"ranks of the killed run still alive after {wait_s} s"
     at = _step_of(killed)
     assert at == 2  # the last checkpoint before the kill
     on_one = tmp_path / "on_one"

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import timedelta
@@ -155,12 +156,32 @@ def init_world(timeout_s: float = DEFAULT_TIMEOUT_S, device: str = "auto") -> Wo
     if size > 1:
         import torch.distributed as dist
 
+        _end_with_launcher()
+
         dist.init_process_group(backend="nccl" if use_cuda else "gloo",
                                 timeout=timedelta(seconds=timeout_s),
                                 device_id=torch.device(dev) if use_cuda else None)
         slow = dist.new_group(backend="gloo", timeout=timedelta(seconds=PREPARE_TIMEOUT_S))
     return World(rank=rank, size=size, local_rank=local, device=dev, timeout_s=timeout_s,
                  slow=slow)
+
+
+def _end_with_launcher(period_s: float = 1.0) -> None:
+    """End this rank when the process that started it (torchrun's agent) is gone. A launcher
+    killed with SIGKILL cannot stop its ranks, and a rank outside a collective (loading data,
+    writing a checkpoint) would otherwise live on as an orphan holding its memory or GPU."""
+    import signal
+    import threading
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(period_s)
+        print(f"[train] the launcher (pid {parent}) is gone: this rank ends", flush=True)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="xr1-launcher-watch", daemon=True).start()
 
 
 def announce_sigterm(world: World) -> None:
