@@ -119,8 +119,8 @@ class HandoverTask(PickPlaceTask):
             return m
         if not m.arrived:
             x, y, yaw = self.base_pose(data)
-            m.arrived = (abs(wrap(yaw)) <= self.cfg.arrive_yaw
-                         and self.footprint.clearance(x, y, yaw) <= self.cfg.arrive_distance)
+            m.arrived = bool(abs(wrap(yaw)) <= self.cfg.arrive_yaw
+                             and self.footprint.clearance(x, y, yaw) <= self.cfg.arrive_distance)
         color = self.spec.target
         touch = {s: self._touching(data, color, s) for s in SIDES}  # (any finger, both)
         holds = [s for s in SIDES if touch[s][1]]
@@ -131,6 +131,6 @@ class HandoverTask(PickPlaceTask):
         if m.both_held and self.first_arm is not None and not m.handed_over:
             other = SIDES[1 - SIDES.index(self.first_arm)]
             z = self.cube_pose(data, color)[0][2]
-            m.handed_over = (touch[other][1] and not touch[self.first_arm][0]
-                             and z > self._start_z + self.cfg.lift_height)
+            m.handed_over = bool(touch[other][1] and not touch[self.first_arm][0]
+                                 and z > self._start_z + self.cfg.lift_height)
         return m

@@ -272,3 +272,17 @@ def test_an_instruction_naming_an_absent_colour_stays_within_limits(cfg, tmp_pat
     assert sim.rejections.total == 0, sim.rejections.counts
     assert min(clearance) >= cfg.base_keep_out - 0.005
     assert ctl.status(sim.time).clamps_total > 0  # the node clamped what the model asked
+
+
+def test_milestones_stay_json_with_every_one_latched(sim):
+    """The bridge publishes /sim/milestones as JSON every change: numpy scalars would break it
+    (a numpy bool from the cube's height once stopped the bridge at the handover)."""
+    sim.reset(seed=0)
+    m = sim.task.milestones
+    sim.task.first_arm = "left"
+    m.both_held = True
+    sim.task.cube_pose = lambda data, color: (np.array([0.4, 0.0, 1.0]), np.eye(3))
+    sim.task._touching = lambda data, color, side: (side == "right", side == "right")
+    sim.task.update(sim.data)
+    d = json.loads(m.to_json())
+    assert d["handed_over"] is True and isinstance(d["arrived"], bool)
