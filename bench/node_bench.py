@@ -33,7 +33,8 @@ from xr1_policy_node.harness import Child, SpinningNode
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
 WINDOW_S = float(os.environ.get("XR1_NODE_BENCH_WINDOW_S", "20"))
-# A comma-separated subset of CASES' names (idle is always run first: the ratios need it).
+# A comma-separated subset of CASES' names, run in that order (idle is always run first: the
+# ratios need it).
 ONLY = os.environ.get("XR1_NODE_BENCH_CASES", "")
 
 
@@ -111,7 +112,10 @@ def _cases() -> tuple:
     unknown = wanted - {c[0] for c in CASES}
     if unknown:
         raise SystemExit(f"XR1_NODE_BENCH_CASES: unknown {sorted(unknown)}")
-    return tuple(c for c in CASES if c[0] in wanted)
+    # In the order given (idle first), so an ordering effect (a machine whose load changes
+    # during the run) can be checked by running the same cases the other way round.
+    by_name = {c[0]: c for c in CASES}
+    return (by_name["idle"], *(by_name[n] for n in dict.fromkeys(ONLY.split(",")) if n != "idle"))
 
 
 def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work: Path,
@@ -131,7 +135,7 @@ def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work:
             return {f"{name}.error": "node did not come up"}
         if instruct:
             subprocess.run([PY, "-m", "xr1_msgs_py", "topic", "pub", "/instruction",
-                            "std_msgs/msg/String", "{data: 'pick up the red cube'}", "--once"],
+                            "std_msgs/msg/String", "{data: 'pick up the red cube'}", "--once", "-w", "1"],
                            cwd=ROOT, check=True, timeout=60)
             _wait(lambda: probe.status.chunks_received >= 2, 60)
         s0, t0 = probe.status, probe.status_time

@@ -10,12 +10,17 @@ chunk id and puts a reference on a queue (no copy, no lock of its own, never blo
 of its own, niced, decodes the chunk (the action codec: the policy's EE targets, the same the IK
 solved for), runs the forward kinematics of the measured states, builds the messages and
 publishes. When it falls behind it skips to the newest plan.
+
+That thread shares the GIL with the tick: building a chunk's messages holds it ~12 ms, an
+executed-path update ~5 ms (rclpy message objects, field by field). So the executed paths go
+out at `publish_hz` (2 Hz) from samples at `sample_hz`, and the thread runs at normal priority:
+niced, the OS preempted it while it held the GIL and the tick waited (node bench, 2-core machine
+at load 7-15: control-period p99 78-145 ms with plans vs 35-41 ms without).
 """
 
 from __future__ import annotations
 
 import math
-import os
 import queue
 import threading
 from collections import deque
@@ -35,19 +40,20 @@ from xr1_msgs_py.plan import (
 )
 from xr1_policy_node.kinematics import ActionCodec, RobotDescription
 
-PUBLISHER_NICE = 10  # the plan thread yields the CPU to the control thread and the worker
-
 
 class PlanPublisher:
     """`node`: the rclpy node the publishers belong to (topics relative to its namespace).
     `frame_id`: the base frame the poses are in (the bridge's `frame_prefix` + base_link)."""
 
     def __init__(self, node, desc: RobotDescription, frame_id: str = BASE_FRAME,
-                 history_s: float = 5.0, sample_hz: float = 10.0) -> None:
+                 history_s: float = 5.0, sample_hz: float = 10.0,
+                 publish_hz: float = 2.0) -> None:
         self._codec = ActionCodec(desc)
         self._desc = desc
         self._frame = frame_id
         self._sample_dt = 1.0 / sample_hz
+        self._publish_dt = 1.0 / publish_hz
+        self._next_publish = -math.inf  # node clock of the newest sample the last publish had
         self._history_s = history_s
         self._history: dict[str, deque] = {arm: deque() for arm in desc.arms}
         # Gripper closed below the middle of its range.
@@ -90,10 +96,6 @@ class PlanPublisher:
 
     # ------------------------------------------------------------------ the plan thread
     def _run(self) -> None:
-        try:
-            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), PUBLISHER_NICE)
-        except OSError:
-            pass  # stays at the node's niceness
         while True:
             items = [self._queue.get()]
             while not self._queue.empty():
@@ -107,7 +109,7 @@ class PlanPublisher:
                         self._add_state(it[1], it[2])
                 if plans:  # behind: only the newest plan is worth drawing
                     self._publish_plan(*plans[-1][1:])
-                self._publish_executed()
+                self._publish_executed()  # at most publish_hz
             except Exception as e:  # a visualisation must never take the node down
                 self._log.error(f"plan publisher: {type(e).__name__}: {e}",
                                 throttle_duration_sec=10.0)
@@ -146,6 +148,10 @@ class PlanPublisher:
                     h.popleft()
 
     def _publish_executed(self) -> None:
+        newest = max((h[-1][1] for h in self._history.values() if h), default=None)
+        if newest is None or (self._next_publish <= newest < self._next_publish + self._publish_dt):
+            return
+        self._next_publish = newest
         for arm, pub in self._exec_pubs.items():
             hist = self._history[arm]
             if hist:
