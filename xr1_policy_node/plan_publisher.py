@@ -7,7 +7,7 @@ messages are built in xr1_msgs_py.plan.
 
 Off the control thread: the tick calls `watch()` under the node's lock, which only compares a
 chunk id and puts a reference on a queue (no copy, no lock of its own, never blocks). A thread
-of its own, niced, decodes the chunk (the action codec: the policy's EE targets, the same the IK
+of its own decodes the chunk (the action codec: the policy's EE targets, the same the IK
 solved for), runs the forward kinematics of the measured states, builds the messages and
 publishes. When it falls behind it skips to the newest plan.
 
