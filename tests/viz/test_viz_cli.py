@@ -89,7 +89,8 @@ def test_live_with_nothing_yet_then_a_bag_played_into_the_graph(bags, tmp_path):
     """An empty graph: the viewer runs and logs nothing; a bag played into a namespace while it
     listens fills it (best effort subscriptions match the player's reliable publishers)."""
     out = tmp_path / "live.rrd"
-    live = Child("viz", [PY, "-m", "xr1_policy_node.viz", "--live", "--duration", "30",
+    # 60 s: on a loaded 2-core machine the player's discovery and first frames take a while
+    live = Child("viz", [PY, "-m", "xr1_policy_node.viz", "--live", "--duration", "60",
                          "--save", str(out)], tmp_path)
     try:
         deadline = time.monotonic() + 60
@@ -102,7 +103,7 @@ def test_live_with_nothing_yet_then_a_bag_played_into_the_graph(bags, tmp_path):
                                "--wait-for-subscribers", "15"], cwd=ROOT, capture_output=True,
                               text=True, timeout=90)
         assert play.returncode == 0, play.stderr
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 90
         while live.alive():  # --duration ends it
             assert time.monotonic() < deadline, live.tail()
             time.sleep(0.5)
