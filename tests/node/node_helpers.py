@@ -30,7 +30,10 @@ def bridge_args(*extra: str) -> list[str]:
 
 
 def node_args(*extra: str) -> list[str]:
-    return [PY, "-m", "xr1_policy_node", "--config", "config/node.yaml", *extra]
+    # No plan messages: their thread's GIL time shares these 2 cores with the control path the
+    # node tests time; tests/viz/test_plan_topics.py tests them, bench/node_bench.py their cost.
+    return [PY, "-m", "xr1_policy_node", "--config", "config/node.yaml",
+            "--set", "publish_plans=false", *extra]
 
 
 def publish_cli(topic: str, type_: str, yaml_value: str, timeout: float = 60.0,
