@@ -23,11 +23,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from xr1_policy_node.sim_loop.eval.lockstep import write_outcomes
 from xr1_policy_node.sim_loop.eval.run import parse_seeds
 
 WHOLE_MILESTONES = ("arrived", "reached", "grasped", "both_held", "handed_over", "placed")
@@ -275,9 +276,7 @@ def main(argv: list[str] | None = None) -> int:
     outcomes = evaluate(opt)
     print(summary(outcomes, _base_limits()))
     if a.out:
-        Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.out).write_text(json.dumps({"options": asdict(opt),
-                                           "outcomes": [asdict(o) for o in outcomes]}, indent=1))
+        write_outcomes(a.out, opt, outcomes)
     return 0
 
 

@@ -267,10 +267,16 @@ def main(argv: list[str] | None = None) -> int:
                       + ([f"noise {a.noise:g}"] if a.noise is not None else []))
     print(summary_table({label: outcomes}))
     if a.out:
-        Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.out).write_text(json.dumps({"options": asdict(opt),
-                                           "outcomes": [asdict(o) for o in outcomes]}, indent=1))
+        write_outcomes(a.out, opt, outcomes)
     return 0
+
+
+
+def write_outcomes(path: str, opt, outcomes: list) -> None:
+    """The run's options and outcomes (dataclasses) as JSON at `path`, its folder made."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps({"options": asdict(opt),
+                                      "outcomes": [asdict(o) for o in outcomes]}, indent=1))
 
 
 if __name__ == "__main__":
