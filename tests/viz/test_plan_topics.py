@@ -128,12 +128,11 @@ def test_every_chunk_run_arrives_as_paths_and_markers_in_the_namespace(tmp_path)
         else:
             assert "left/committed" not in by_ns
         assert len(by_ns["left/new"].points) == ch.horizon - max(p - 1, 0)
-        # an EE within reach of the base, the path continuous (a few cm per action; the step
-        # where the new part follows the committed prefix measured 5.7 cm once)
+        # an EE within reach of the base, the path continuous (a few cm per action)
         xyz = np.array([[q.pose.position.x, q.pose.position.y, q.pose.position.z]
                         for q in path.poses])
         assert np.all(np.linalg.norm(xyz, axis=1) < 1.5)
-        assert np.max(np.linalg.norm(np.diff(xyz, axis=0), axis=1)) < 0.10
+        assert np.max(np.linalg.norm(np.diff(xyz, axis=0), axis=1)) < 0.05
     assert matched >= 3, (len(plans), sorted(chunks))
     assert any(c.prefix_length >= 2 for c in chunks.values()), "no chunk with a prefix"
     ex = executed[-1]
