@@ -86,7 +86,7 @@ class ChunkSender:
                 time.sleep(0.01)
 
 
-def max_slope(tw: np.ndarray, window: float = 0.3) -> np.ndarray:
+def max_slope(tw: np.ndarray, window: float = 0.1) -> np.ndarray:
     """Largest |dv/dt| per component over `window` s of arrival time. Twist carries no stamp,
     and a loaded node skips ticks (its ruckig state still advances by the skipped periods), so
     the slope is taken over a window; at speed 1 sim time runs no faster than the wall."""
