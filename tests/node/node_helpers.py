@@ -104,7 +104,7 @@ class Probe(OwnContextNode):
         self.lock = threading.Lock()
         self.commands: deque = deque(maxlen=20000)  # (wall time, positions, velocities, names)
         self.twists: deque = deque(maxlen=20000)
-        self.states: deque = deque(maxlen=20000)  # (wall time, names, positions)
+        self.states: deque = deque(maxlen=20000)  # (wall time, names, positions, stamp)
         self.status: deque = deque(maxlen=2000)
         self.success = None
         n = self.node
@@ -131,7 +131,8 @@ class Probe(OwnContextNode):
 
     def _on_js(self, m) -> None:
         with self.lock:
-            self.states.append((time.monotonic(), tuple(m.name), np.array(m.position)))
+            stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # the sim's time
+            self.states.append((time.monotonic(), tuple(m.name), np.array(m.position), stamp))
 
     def _on_status(self, m) -> None:
         with self.lock:

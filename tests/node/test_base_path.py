@@ -11,7 +11,10 @@ import threading
 import time
 
 import numpy as np
-from node_helpers import bridge_args, node_args, wait_until
+import pytest
+from node_helpers import OwnContextNode, bridge_args, node_args, wait_until
+
+from xr1_policy_node.harness import with_ros_params
 
 WHOLE = "config/sim_whole.yaml"
 TWIST = (-0.25, 0.12, 0.5)  # vx, vy m/s, wz rad/s, base frame: backwards, away from the table
@@ -86,33 +89,62 @@ class ChunkSender:
                 time.sleep(0.01)
 
 
-def max_slope(tw: np.ndarray, window: float = 0.1) -> np.ndarray:
-    """Largest |dv/dt| per component over `window` s of arrival time. Twist carries no stamp,
-    and a loaded node skips ticks (its ruckig state still advances by the skipped periods), so
-    the slope is taken over a window; at speed 1 sim time runs no faster than the wall."""
-    t, v = tw[:, 0], tw[:, 1:]
-    best = np.zeros(3)
-    for i in range(len(t)):
-        j = int(np.searchsorted(t, t[i] + window))
-        if j < len(t):
-            best = np.maximum(best, np.abs(v[j] - v[i]) / (t[j] - t[i]))
-    return best
+class StampedTwists(OwnContextNode):
+    """Records /cmd_vel as TwistStamped: (wall time, vx, vy, wz, stamp). A participant of its
+    own: the probe subscribes to /cmd_vel as Twist."""
+
+    def __init__(self) -> None:
+        from geometry_msgs.msg import TwistStamped
+
+        from xr1_msgs_py import qos, topics
+
+        super().__init__("xr1_test_stamped_twists")
+        self.lock = threading.Lock()
+        self.twists: list[tuple] = []
+        self.node.create_subscription(TwistStamped, topics.CMD_VEL, self._on, qos.COMMAND_QOS)
+        self.start()
+
+    def _on(self, m) -> None:
+        t = m.twist
+        stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # the node's tick (sim time)
+        with self.lock:
+            self.twists.append((time.monotonic(), t.linear.x, t.linear.y, t.angular.z, stamp))
 
 
-def twists_since(probe, t0: float) -> np.ndarray:
-    with probe.lock:
-        return np.array([tw for tw in probe.twists if tw[0] >= t0]).reshape(-1, 4)
+def max_slope(tw: np.ndarray) -> np.ndarray:
+    """Largest |dv/dt| per component between consecutive commands, on their stamps (the node's
+    tick times): a loaded node skips ticks, and its ruckig state advances by the skipped periods,
+    so the stamps, not the arrival times, are the times the twists belong to."""
+    t, v = tw[:, 4], tw[:, 1:4]
+    dt, dv = np.diff(t), np.abs(np.diff(v, axis=0))
+    assert np.all(dt >= 0), "stamps go back"
+    assert np.all(dv[dt == 0] == 0), "one tick, two twists"
+    return (dv[dt > 0] / dt[dt > 0, None]).max(axis=0)
 
 
-def test_chunk_twist_reaches_cmd_vel_within_limits_and_stops(procs, probe):
+def twists_since(rec: StampedTwists, t0: float) -> np.ndarray:
+    with rec.lock:
+        return np.array([tw for tw in rec.twists if tw[0] >= t0]).reshape(-1, 5)
+
+
+@pytest.fixture
+def cmd_vel():
+    rec = StampedTwists()
+    yield rec
+    rec.close()
+
+
+def test_chunk_twist_reaches_cmd_vel_within_limits_and_stops(procs, probe, cmd_vel):
     from xr1_policy_node.kinematics.codec import ActionCodec
     from xr1_policy_node.kinematics.description import RobotDescription
 
     desc = RobotDescription.load("config/robots/xr1_bimanual/robot.yaml")
     vmax = np.array(desc.safety.base_vel)
     acc = np.array([desc.limits.acc[desc.index(j)] for j in ("base_x", "base_y", "base_yaw")])
-    bridge = procs("bridge", bridge_args("--config", WHOLE, "--speed", "1", "--no-cameras"))
-    node = procs("node", node_args("--role", "executor"))
+    # TwistStamped both ways (as Jazzy's mobile bases take it): the slopes are taken on stamps.
+    bridge = procs("bridge", with_ros_params(
+        bridge_args("--config", WHOLE, "--speed", "1", "--no-cameras"), cmd_vel_stamped="true"))
+    node = procs("node", node_args("--role", "executor", "--set", "cmd_vel_stamped=true"))
     sender = ChunkSender(probe, ActionCodec(desc))
     probe.wait_status(lambda s: s.commands_published > 0, 120, "executor publishing")
     wait_until(lambda: sender.pub.get_subscription_count() > 0 and sender.js is not None, 30,
@@ -122,27 +154,28 @@ def test_chunk_twist_reaches_cmd_vel_within_limits_and_stops(procs, probe):
     t0 = time.monotonic()
     for _ in range(20):  # the first chunks wait for the worker's first IK: up to 10 s of sim
         sender.drive(0.5)
-        if len(twists_since(probe, t0)) > 20 and np.allclose(twists_since(probe, t0)[-20:, 1:],
-                                                             TWIST, atol=0.01):
+        recent = twists_since(cmd_vel, t0)
+        if len(recent) > 20 and np.allclose(recent[-20:, 1:4], TWIST, atol=0.01):
             break
     sender.drive(1.0)
-    tw = twists_since(probe, t0)
+    tw = twists_since(cmd_vel, t0)
     assert len(tw) > 100, "cmd_vel not published"
-    v = tw[:, 1:]
+    v = tw[:, 1:4]
     assert np.all(np.abs(v) <= vmax + 1e-6)
     assert np.allclose(v[-20:], TWIST, atol=0.01), v[-5:]
-    assert np.all(max_slope(tw) <= acc * 1.1), max_slope(tw)  # ramped, not jumped
+    print(f"ramp up: largest slope {np.round(max_slope(tw), 3)} (limit {acc})")
+    assert np.all(max_slope(tw) <= acc * 1.02), max_slope(tw)  # ramped, not jumped
     assert sender.base_velocity()[2] > 0.4  # the base turns as told
 
     # 2. the e-stop zeroes it at once
     probe.publish_estop(True)
     t_stop = time.monotonic()
-    wait_until(lambda: (len(twists_since(probe, t_stop)) > 20
-                        and np.all(twists_since(probe, t_stop)[-20:, 1:] == 0.0)), 10,
+    wait_until(lambda: (len(twists_since(cmd_vel, t_stop)) > 20
+                        and np.all(twists_since(cmd_vel, t_stop)[-20:, 1:4] == 0.0)), 10,
                "zero cmd_vel after the e-stop")
     sender.drive(0.5)  # chunks during the stop do not move the base
-    tw = twists_since(probe, t_stop + 0.3)
-    assert len(tw) > 20 and np.all(tw[:, 1:] == 0.0)
+    tw = twists_since(cmd_vel, t_stop + 0.3)
+    assert len(tw) > 20 and np.all(tw[:, 1:4] == 0.0)
     assert np.all(sender.base_velocity() < 0.01)
     probe.publish_estop(False)
 
@@ -150,11 +183,11 @@ def test_chunk_twist_reaches_cmd_vel_within_limits_and_stops(procs, probe):
     time.sleep(0.5)
     sender.drive(1.5)
     t_last = time.monotonic()
-    wait_until(lambda: np.all(twists_since(probe, t_last)[-10:, 1:] == 0.0)
-               if len(twists_since(probe, t_last)) > 10 else False, 10, "the node's stop")
-    tw = twists_since(probe, t_last)
-    assert np.abs(tw[:, 1:]).max(axis=0)[2] > 0.1  # it was still driving when they stopped
-    assert np.all(max_slope(tw) <= acc * 1.1), max_slope(tw)  # ramped down
+    wait_until(lambda: np.all(twists_since(cmd_vel, t_last)[-10:, 1:4] == 0.0)
+               if len(twists_since(cmd_vel, t_last)) > 10 else False, 10, "the node's stop")
+    tw = twists_since(cmd_vel, t_last)
+    assert np.abs(tw[:, 1:4]).max(axis=0)[2] > 0.1  # it was still driving when they stopped
+    assert np.all(max_slope(tw) <= acc * 1.02), max_slope(tw)  # ramped down
 
     # 4. the node dies while the base drives: the bridge's watchdog zeroes the base
     sender.drive(1.0)

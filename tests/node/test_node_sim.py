@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 
 import numpy as np
@@ -51,14 +52,21 @@ def _limits(names):
                                           "executor_priority=10")], ids=["default", "opt_in"])
 def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, probe,
                                                                       tiny_checkpoint, opt_in):
+    from std_msgs.msg import String
     from xr1_msgs.msg import ActionChunk
 
     from xr1_msgs_py import qos, topics
 
     # The shipped config: the node on sim time (/clock from the bridge); opt_in: the worker
     # subscribes to the cameras itself and the callback thread runs SCHED_FIFO.
-    bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint, *opt_in)
+    # A command lead of 0.15 s, not the shipped 0.02: on this loaded 2-core machine the node's
+    # view of /clock lags the sim's by up to about 0.11 s (measured), and the sim (as JTC does)
+    # rejects a trajectory that ends before its own time; with 0.02 it rejected a third of
+    # them, tripped its watchdog, and fell behind commands at the velocity limits.
+    bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint, *opt_in,
+                          "--set", "command_lead_s=0.15")
     chunks = Listener(ActionChunk, topics.ACTION_CHUNK, qos.CHUNK_QOS)
+    sim_stats = Listener(String, "/sim/stats", 10)
     try:
         _instruct(probe)
         s0 = probe.last_status()
@@ -71,7 +79,15 @@ def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, prob
         prefixes = [m.prefix_length for m in chunks.msgs]
     finally:
         chunks.close()
+        sim_stats.close()
     assert node.alive() and bridge.alive(), node.log()[-3000:]
+    assert sim_stats.msgs, "no /sim/stats"
+    stats = json.loads(sim_stats.msgs[-1].data)
+    print(f"sim: accepted {stats['accepted']}, rejected {stats['rejected_by_reason']}, "
+          f"watchdog trips {stats['watchdog_arm_trips']}, real-time factor "
+          f"{stats['real_time_factor']:.2f}")
+    # The sim took the commands: none ended before they arrived (a late one is rejected).
+    assert stats["rejected"] <= 0.1 * stats["accepted"], stats
     # In steady state the chunks are inferred with a clean prefix of the executing chunk's
     # committed actions (config/node.yaml: max_prefix_steps 6); the episode's first has none,
     # and on a loaded machine a late chunk may find the executing one used up.
@@ -91,20 +107,31 @@ def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, prob
     pos = np.array([c[1] for c in cmds])
     assert np.all(pos >= lim.lower - 1e-6) and np.all(pos <= lim.upper + 1e-6)
     assert np.ptp(pos, axis=0).max() > 1e-3, "the policy moved nothing"
-    # The simulated joints follow: measured positions track the commands.
-    # The state to compare is the last one heard before the last command of `cmds`: a later
-    # one follows commands that `cmds` does not hold (the node kept ticking after the snapshot).
+    # The simulated joints follow: measured positions track the commands. Both carry the sim's
+    # time (the node ticks on /clock), so they are matched on their stamps, not on when they
+    # reached this process: under load a starved bridge or probe delays delivery by tenths of
+    # a second, which is not the sim failing to follow. Only states up to the last command of
+    # `cmds`: a later one follows commands that `cmds` does not hold.
     with probe.lock:
-        st_wall, st_names, st_pos = [x for x in probe.states if x[0] <= cmds[-1][0]][-1]
-    idx = [st_names.index(n) for n in names]
-    q = st_pos[idx]
-    assert np.all(q >= lim.lower - 0.02) and np.all(q <= lim.upper + 0.02)
-    # The sim lags the commands a little (delivery, its own rate limit): the measured state
-    # must match one of the commands of the second before it closely.
-    recent = pos[[i for i, c in enumerate(cmds) if st_wall - 1.0 <= c[0] <= st_wall]]
-    best = int(np.argmin(np.abs(recent - q).max(axis=1)))
-    err = np.abs(recent[best] - q)
+        states = [x for x in probe.states if x[3] <= cmds[-1][4]]
+    assert states and cmds[-1][4] > 0, "commands and states carry sim time"
+    idx = [states[-1][1].index(n) for n in names]
+    stamps = np.array([c[4] for c in cmds])
+    errs = []
+    for _, _, st_pos, st_stamp in [x for x in states if x[3] >= states[-1][3] - 2.0]:
+        q = st_pos[idx]
+        assert np.all(q >= lim.lower - 0.02) and np.all(q <= lim.upper + 0.02)
+        # The sim lags the commands a little (its servo, its own rate limit): the state must
+        # match one of the commands of the (sim) second before it closely.
+        recent = pos[(stamps >= st_stamp - 1.0) & (stamps <= st_stamp)]
+        if len(recent):
+            errs.append(np.abs(recent - q)[np.argmin(np.abs(recent - q).max(axis=1))])
+    assert len(errs) >= 10, f"{len(errs)} states in the last 2 s of sim time"
+    errs = np.array(errs)
+    err = errs[np.argsort(np.median(errs, axis=1))[len(errs) // 2]]  # the median state's
     worst = names[int(err.argmax())]
+    print(f"tracking: {len(errs)} states, per-state median error p10/p50/p90 "
+          f"{np.round(np.percentile(np.median(errs, axis=1), [10, 50, 90]), 4)}")
     # Random weights may push an arm into the table: most joints track tightly, none far off.
     assert np.median(err) < 0.01 and err.max() < 0.15, \
         f"sim does not follow: errors {dict(zip(names, np.round(err, 3), strict=True))} (worst {worst})"

@@ -132,7 +132,14 @@ def test_every_chunk_run_arrives_as_paths_and_markers_in_the_namespace(tmp_path)
         xyz = np.array([[q.pose.position.x, q.pose.position.y, q.pose.position.z]
                         for q in path.poses])
         assert np.all(np.linalg.norm(xyz, axis=1) < 1.5)
-        assert np.max(np.linalg.norm(np.diff(xyz, axis=0), axis=1)) < 0.05
+        steps = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
+        if p >= 1:
+            # The splice: the scripted wave's new part starts from the state at inference, not
+            # from where its prefix ends (it is no model), so under load the path may step
+            # there; within each part it is continuous.
+            assert steps[p - 1] < 0.15, (p, steps[p - 1])
+            steps = np.delete(steps, p - 1)
+        assert np.max(steps) < 0.05, steps
     assert matched >= 3, (len(plans), sorted(chunks))
     assert any(c.prefix_length >= 2 for c in chunks.values()), "no chunk with a prefix"
     ex = executed[-1]

@@ -67,6 +67,7 @@ class Browser:
         page = next(t for t in tabs if t["type"] == "page")
         self.ws = connect(page["webSocketDebuggerUrl"], max_size=64 << 20, open_timeout=30)
         self._id = 0
+        self.events: list[str] = []  # DevTools events (method names) seen between replies
 
     def call(self, method: str, timeout: float = 60.0, **params) -> dict:
         self._id += 1
@@ -78,16 +79,47 @@ class Browser:
                 if "error" in m:
                     raise RuntimeError(f"{method}: {m['error']}")
                 return m.get("result", {})
+            if "method" in m:
+                self.events.append(m["method"])
+
+    def wait_event(self, name: str, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while name not in self.events and time.monotonic() < deadline:
+            try:
+                m = json.loads(self.ws.recv(timeout=max(0.1, deadline - time.monotonic())))
+            except TimeoutError:
+                break
+            if "method" in m:
+                self.events.append(m["method"])
+        return name in self.events
 
     def open(self, url: str) -> None:
+        self.url = url
         self.call("Page.enable")
+        self.call("Inspector.enable")
         self.call("Page.navigate", url=url)
+        # The navigation swaps the renderer (about:blank to a site of its own); until it has
+        # loaded, the page answers "Not attached to an active page".
+        self.wait_event("Page.loadEventFired", timeout=90)
 
-    def screenshot(self) -> np.ndarray:
+    def screenshot(self, attempts: int = 10) -> np.ndarray:
+        """A screenshot; through a renderer swap or crash (the page is detached for a while,
+        or reloaded after a crash: Inspector.targetCrashed) it tries again, `attempts` times."""
         from PIL import Image
 
-        data = base64.b64decode(self.call("Page.captureScreenshot", format="png")["data"])
-        return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+        for attempt in range(attempts):
+            if "Inspector.targetCrashed" in self.events:
+                self.events.clear()
+                self.call("Page.reload")
+                self.wait_event("Page.loadEventFired", timeout=90)
+            try:
+                data = base64.b64decode(self.call("Page.captureScreenshot", format="png")["data"])
+                return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+            except RuntimeError as e:
+                if "Not attached" not in str(e) or attempt == attempts - 1:
+                    raise
+                time.sleep(2.0)
+        raise AssertionError("unreachable")
 
     def close(self) -> None:
         try:

@@ -99,14 +99,19 @@ def test_live_with_nothing_yet_then_a_bag_played_into_the_graph(bags, tmp_path):
             time.sleep(0.2)
         time.sleep(3)  # nothing is published yet: the viewer waits
         assert live.alive()
-        play = subprocess.run([PY, "-m", "xr1_msgs_py", "bag", "play", str(bags[0]),
-                               "--wait-for-subscribers", "15"], cwd=ROOT, capture_output=True,
-                              text=True, timeout=90)
-        assert play.returncode == 0, play.stderr
-        deadline = time.monotonic() + 90
-        while live.alive():  # --duration ends it
-            assert time.monotonic() < deadline, live.tail()
-            time.sleep(0.5)
+        # Looped until the viewer's time is up: best effort drops what a subscription gets
+        # before it has matched the player's writer (discovery on a loaded 2-core machine is
+        # slow and one-sided for a while), and one pass of the bag is only 2 s.
+        play = Child("play", [PY, "-m", "xr1_msgs_py", "bag", "play", str(bags[0]), "--loop",
+                              "--wait-for-subscribers", "15"], tmp_path)
+        try:
+            deadline = time.monotonic() + 90
+            while live.alive():  # --duration ends it
+                assert time.monotonic() < deadline, live.tail()
+                assert play.alive(), play.tail()
+                time.sleep(0.5)
+        finally:
+            play.stop()
     finally:
         rc = live.stop()
     assert rc == 0, live.tail()
