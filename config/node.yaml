@@ -36,4 +36,5 @@ xr1_policy_node:
     publish_plans: true          # xr1/plan/*, xr1/executed/* for RViz / Foxglove (off the control thread)
     plan_frame_id: "base_link"   # the base frame as TF names it (bridge frame_prefix + base_link)
     command_lead_s: 0.02
+    command_brake_s: 0.1         # a rest point after each command: one up to 0.1 s late is followed, not rejected
     latency_window: 200

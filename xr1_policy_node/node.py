@@ -14,6 +14,7 @@ import dataclasses
 import time
 from collections import deque
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -48,6 +49,8 @@ class PolicyNode(ServingNode):
         cfg, desc = self.cfg, self.desc
         self._pos_names = list(desc.position_joints)
         self._pidx = desc.indices(desc.position_joints)
+        lim = desc.limits.select(self._pos_names)
+        self._pos_limits = (np.asarray(lim.lower), np.asarray(lim.upper))
         self._control_group = MutuallyExclusiveCallbackGroup()  # the 100 Hz timer (and e-stop)
         status = MutuallyExclusiveCallbackGroup()
         executor = cfg.role == "executor"
@@ -218,7 +221,8 @@ class PolicyNode(ServingNode):
         # is stamped with the tick it was computed at (JTC: start time); else 0 = "start now".
         traj = trajectory_msg(self._pos_names, cmd.positions[self._pidx],
                               cmd.velocities[self._pidx], self.cfg.command_lead_s,
-                              cmd.stamp if self.cfg.time_base == "stamp" else None)
+                              cmd.stamp if self.cfg.time_base == "stamp" else None,
+                              self.cfg.command_brake_s, *self._pos_limits)
         self._traj_pub.publish(traj)
         self._twist_pub.publish(twist_msg(cmd.base_twist, self.cfg.cmd_vel_stamped, traj))
 

@@ -59,12 +59,11 @@ def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, prob
 
     # The shipped config: the node on sim time (/clock from the bridge); opt_in: the worker
     # subscribes to the cameras itself and the callback thread runs SCHED_FIFO.
-    # A command lead of 0.15 s, not the shipped 0.02: on this loaded 2-core machine the node's
-    # view of /clock lags the sim's by up to about 0.11 s (measured), and the sim (as JTC does)
-    # rejects a trajectory that ends before its own time; with 0.02 it rejected a third of
-    # them, tripped its watchdog, and fell behind commands at the velocity limits.
-    bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint, *opt_in,
-                          "--set", "command_lead_s=0.15")
+    # The shipped command timing (lead 0.02 s, a rest point 0.1 s after it): on this loaded
+    # 2-core machine the node's view of /clock lags the sim's by up to about 0.11 s (measured),
+    # and the sim, as JTC does, rejects a trajectory that ended before it arrived. Without the
+    # rest point it rejected a third of the commands, tripped its watchdog and fell behind.
+    bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint, *opt_in)
     chunks = Listener(ActionChunk, topics.ACTION_CHUNK, qos.CHUNK_QOS)
     sim_stats = Listener(String, "/sim/stats", 10)
     try:

@@ -176,3 +176,51 @@ def test_joints_never_leave_their_range_under_random_commands(sim: SimCore):
         pos = sim.joint_positions()[sim.index.position_mask]
         assert np.all(pos >= lo - 0.02) and np.all(pos <= hi + 0.02)
     assert sim.rejections.total > 0 and sim.accepted > 0
+
+
+def _late_stream(sim: SimCore, brake_s: float, late_s: float = 0.05) -> tuple[float, float]:
+    """A ramp streamed as the node sends it (command_knots: lead 0.02 s, velocities), every
+    command stamped `late_s` before the sim's time, as a node whose /clock lags the sim's
+    would. (setpoint, target) at the end."""
+    from xr1_msgs_py.command import command_knots
+
+    j = sim.index.position_joints.index("left_arm_joint4")
+    start = float(sim.follower.setpoint[j])
+    target, speed = start + 0.4, 0.4  # rad, rad/s: 1 s of ramp
+    for k in range(150):
+        t = k * 0.01
+        q = start + min(speed * t, target - start)
+        v = speed if speed * t < target - start else 0.0
+        knots = command_knots([q], [v], 0.02, brake_s, [-3.0], [3.0])
+        sim.submit_trajectory(["left_arm_joint4"],
+                              [TrajectoryPoint(list(p), list(vel), (), tf) for p, vel, tf in knots],
+                              start_time=sim.time - late_s)
+        sim.step_control()
+    return float(sim.follower.setpoint[j]), target
+
+
+def test_a_late_command_with_a_rest_point_is_followed_where_a_single_point_is_rejected(cfg):
+    """JTC rejects a trajectory that ended before it arrived: a node 50 ms behind the sim's
+    clock loses every single-point command of 20 ms lead; the rest point 0.1 s after it keeps
+    them (node parameter command_brake_s)."""
+    single = SimCore(cfg)
+    single.reset(seed=0)
+    held, target = _late_stream(single, brake_s=0.0)
+    assert single.rejections.counts.get("bad_timing", 0) == 150 and single.accepted == 0
+    assert held == pytest.approx(target - 0.4, abs=1e-6)  # it never moved
+    braked = SimCore(cfg)
+    braked.reset(seed=0)
+    reached, target = _late_stream(braked, brake_s=0.1)
+    assert braked.rejections.total == 0 and braked.accepted == 150
+    assert reached == pytest.approx(target, abs=0.01)
+
+
+def test_command_knots_brake_to_rest_within_the_joint_range():
+    from xr1_msgs_py.command import command_knots
+
+    (p1, v1, t1), (p2, v2, t2) = command_knots([0.5, 1.0], [0.4, 2.0], 0.02, 0.1,
+                                               [-1.0, -1.0], [1.0, 1.05])
+    assert (t1, t2) == (0.02, pytest.approx(0.12))
+    np.testing.assert_allclose(p2, [0.52, 1.05])  # 0.5 + 0.4 * 0.05; the second clipped
+    np.testing.assert_array_equal(v2, [0.0, 0.0])
+    assert len(command_knots([0.5], [0.4], 0.02)) == 1  # brake_s 0: the point alone

@@ -149,8 +149,13 @@ class NodeConfig:
     # Frame id of the planned and executed paths: the robot's base frame as the TF publisher
     # names it (with the bridge's frame_prefix, e.g. robot1/base_link).
     plan_frame_id: str = "base_link"
-    # Lead time of each single-point JointTrajectory command [s] (time_from_start).
+    # Lead time of each JointTrajectory command [s]: its point's time_from_start.
     command_lead_s: float = 0.02
+    # A second point after the command's, where the joints brake to rest over this many
+    # seconds [s]: a command that arrives up to this late is followed (and brakes) instead of
+    # rejected as ended before it arrived, as JTC rejects it; an on-time one is replaced by
+    # the next tick's before its first point is reached. 0: the command's point alone.
+    command_brake_s: float = 0.1
     # Samples kept for latency percentiles.
     latency_window: int = 200
 
@@ -188,6 +193,8 @@ class NodeConfig:
                 raise bad(name, "must be > 0")
         if self.inference_extra_delay_s < 0:
             raise bad("inference_extra_delay_s", "must be >= 0")
+        if not self.command_brake_s >= 0:
+            raise bad("command_brake_s", "must be >= 0 (0: no rest point)")
         if not 0 <= self.control_priority <= 99:
             raise bad("control_priority", "must be in 0..99 (0: normal scheduling)")
         if self.cameras_in_worker not in ("auto", "true", "false"):

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from xr1_msgs_py.command import command_knots
 from xr1_policy_node.sim_loop.eval.lockstep import write_outcomes
 from xr1_policy_node.sim_loop.eval.run import parse_seeds
 
@@ -154,6 +155,8 @@ def run_episode(sim, expert, ctl, clock, seed: int, opt: ExpertLockstepOptions,
     expert.reset()
     names = list(sim.index.position_joints)
     pidx = desc.indices(tuple(names))
+    lim = desc.limits.select(names)
+    limits = (np.asarray(lim.lower), np.asarray(lim.upper))
     base_cols = sim.index.base_cols
     t0 = sim.time
     clock[0] = t0
@@ -177,8 +180,10 @@ def run_episode(sim, expert, ctl, clock, seed: int, opt: ExpertLockstepOptions,
             next_chunk += period
         cmd = ctl.tick(t)
         if cmd is not None:
-            point = TrajectoryPoint(list(cmd.positions[pidx]), list(cmd.velocities[pidx]), (), lead)
-            sim.submit_trajectory(names, [point], start_time=t)
+            knots = command_knots(cmd.positions[pidx], cmd.velocities[pidx], lead,
+                                  ctl.cfg.command_brake_s, *limits)
+            sim.submit_trajectory(names, [TrajectoryPoint(list(p), list(v), (), tf)
+                                          for p, v, tf in knots], start_time=t)
             sim.submit_twist(*(float(v) for v in cmd.base_twist))
             cmd_tw.append(np.asarray(cmd.base_twist, dtype=float))
             v = sim.data.qvel[sim.index.dof_adr[base_cols]]

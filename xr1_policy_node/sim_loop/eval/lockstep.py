@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from xr1_msgs_py.command import command_knots
 from xr1_policy_node.runtime.config import NodeConfig, config_changes
 from xr1_policy_node.sim_loop.eval.run import MILESTONES, parse_seeds
 
@@ -125,6 +126,8 @@ def evaluate(opt: LockstepOptions, progress=print) -> list[LockstepOutcome]:
                               dict(CAMERAS), sim_cfg.camera_msaa_samples)
     names = list(sim.index.position_joints)
     pidx = desc.indices(tuple(names))
+    lim = desc.limits.select(names)
+    limits = (np.asarray(lim.lower), np.asarray(lim.upper))
     outcomes = []
     with checkpoint_with_noise(opt.checkpoint, opt.noise_scale) as ckpt:
         spec = PolicySpec(robot_description=desc_path, checkpoint=ckpt,
@@ -139,7 +142,7 @@ def evaluate(opt: LockstepOptions, progress=print) -> list[LockstepOutcome]:
                 ctl = Controller(replace(node_cfg, checkpoint=ckpt),
                                  MotionStage(desc, node_cfg.control_dt), sup)
                 worker.submitted.clear()  # this episode's requests only (they hold images)
-                o = _episode(sim, renderer, ctl, clock, seed, opt, names, pidx,
+                o = _episode(sim, renderer, ctl, clock, seed, opt, names, pidx, limits,
                              sim_cfg.camera_rate_hz)
                 o.prefix_steps = tuple(_prefix_len(r) for r in worker.submitted[1:])
                 outcomes.append(o)
@@ -159,7 +162,7 @@ def _prefix_len(req) -> int:
     return 0 if actions is None else len(actions)
 
 
-def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, pidx,
+def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, pidx, limits,
              camera_rate_hz: float) -> LockstepOutcome:
     from sim_bridge.commands import TrajectoryPoint
     from sim_bridge.expert import arm_for
@@ -185,8 +188,10 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
             next_frame += 1.0 / camera_rate_hz
         cmd = ctl.tick(t)
         if cmd is not None:
-            point = TrajectoryPoint(list(cmd.positions[pidx]), list(cmd.velocities[pidx]), (), lead)
-            sim.submit_trajectory(names, [point], start_time=t)
+            knots = command_knots(cmd.positions[pidx], cmd.velocities[pidx], lead,
+                                  ctl.cfg.command_brake_s, *limits)
+            sim.submit_trajectory(names, [TrajectoryPoint(list(p), list(v), (), tf)
+                                          for p, v, tf in knots], start_time=t)
             sim.submit_twist(*(float(v) for v in cmd.base_twist))
             commanded.append(cmd.positions[pidx])
             chunk_id = ctl.scheduler.chunk.chunk_id if ctl.scheduler.chunk is not None else 0

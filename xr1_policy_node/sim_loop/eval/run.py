@@ -55,6 +55,9 @@ class EpisodeOutcome:
     milestones: dict[str, bool]
     sim_time: float  # s from reset to success (or to the time limit)
     status: dict[str, float] = field(default_factory=dict)  # node latencies at episode end
+    # The sim's joint-command counters over the episode (/sim/stats, 1 Hz: +-1 s at the ends):
+    # accepted, rejected (e.g. late: ended before they arrived), watchdog_arm_trips.
+    sim_commands: dict[str, int] = field(default_factory=dict)
 
 
 class _Monitor(SpinningNode):
@@ -78,6 +81,7 @@ class _Monitor(SpinningNode):
         self.milestones: dict = {}
         self.clock = 0.0
         self.status = None
+        self.sim_stats: dict = {}
         n = self.node
         n.create_subscription(String, f"{ns}/{topics.SIM_TASK}", lambda m: self._set("task", json.loads(m.data)), LATCHED_QOS)
         n.create_subscription(String, f"{ns}/{topics.SIM_MILESTONES}",
@@ -85,6 +89,8 @@ class _Monitor(SpinningNode):
         n.create_subscription(Clock, f"{ns}/clock",
                               lambda m: self._set("clock", m.clock.sec + m.clock.nanosec * 1e-9), CLOCK_QOS)
         n.create_subscription(PolicyStatus, f"{ns}/{status_topic}", lambda m: self._set("status", m), STATUS_QOS)
+        n.create_subscription(String, f"{ns}/{topics.SIM_STATS}",
+                              lambda m: self._set("sim_stats", json.loads(m.data)), 10)
         self.pub_reset = n.create_publisher(String, f"{ns}/{topics.SIM_RESET}", 10)
         self.pub_instruction = n.create_publisher(String, f"{ns}/{topics.INSTRUCTION}", INSTRUCTION_QOS)
         self._String = String
@@ -186,6 +192,7 @@ def run_episodes(mons: dict[str, _Monitor], seeds: dict[str, int], targets: dict
     # bridge's own instruction while it does, so the instruction is sent again shortly after.
     time.sleep(0.3)
     t0 = {k: m.get("clock") for k, m in mons.items()}
+    stats0 = {k: _command_counters(m.get("sim_stats")) for k, m in mons.items()}
     start_wall = time.monotonic()
     _wait(lambda: all(m.get("clock") - t0[k] >= 0.3 for k, m in mons.items()), 30.0,
           "sim time after reset", procs)
@@ -210,8 +217,14 @@ def run_episodes(mons: dict[str, _Monitor], seeds: dict[str, int], targets: dict
         out[k] = EpisodeOutcome(seeds[k], task.get("target", "?"), task.get("instruction", ""),
                                 bool(ms.get("placed")), {x: bool(ms.get(x)) for x in MILESTONES},
                                 placed_at.get(k, m.get("clock") - t0[k]),
-                                _status_dict(m.get("status")))
+                                _status_dict(m.get("status")),
+                                {c: n - stats0[k].get(c, 0)
+                                 for c, n in _command_counters(m.get("sim_stats")).items()})
     return out
+
+
+def _command_counters(stats: dict) -> dict[str, int]:
+    return {k: int(stats[k]) for k in ("accepted", "rejected", "watchdog_arm_trips") if k in stats}
 
 
 def summarise(outcomes: list[EpisodeOutcome]) -> dict[str, object]:
@@ -231,7 +244,16 @@ def summarise(outcomes: list[EpisodeOutcome]) -> dict[str, object]:
         "by_target": {t: sum(o.success for o in outcomes if o.target == t)
                       / max(1, sum(o.target == t for o in outcomes)) for t in ("red", "green")},
         "by_phrasing": by_phrasing(outcomes),
+        "commands_rejected_fraction": rejected_fraction(outcomes),
+        "watchdog_arm_trips": sum(o.sim_commands.get("watchdog_arm_trips", 0) for o in outcomes),
     }
+
+
+def rejected_fraction(outcomes: list[EpisodeOutcome]) -> float | None:
+    """Of the joint commands the sim received during the episodes, the share it rejected."""
+    acc = sum(o.sim_commands.get("accepted", 0) for o in outcomes)
+    rej = sum(o.sim_commands.get("rejected", 0) for o in outcomes)
+    return rej / (acc + rej) if acc + rej else None
 
 
 def phrasing_of(instruction: str) -> str:
@@ -276,6 +298,10 @@ def table(outcomes: list[EpisodeOutcome], summary: dict) -> str:
                  f"{summary['inference_latency_p99_ms']:.0f} ms; observation-to-command p50 "
                  f"{summary['end_to_end_latency_p50_ms']:.0f} ms, p99 "
                  f"{summary['end_to_end_latency_p99_ms']:.0f} ms (node's rolling window)")
+    if (rej := summary.get("commands_rejected_fraction")) is not None:
+        lines.append(f"joint commands the sim rejected: {100 * rej:.1f}% (late: a trajectory that "
+                     f"ended before it arrived, as JTC rejects it); arm watchdog trips: "
+                     f"{summary['watchdog_arm_trips']}")
     return "\n".join(lines)
 
 
