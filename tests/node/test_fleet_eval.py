@@ -23,5 +23,5 @@ def test_monitor_listens_and_publishes_under_its_namespace():
     finally:
         mon.close()
     assert subs == {"/robot7/sim/task", "/robot7/sim/milestones", "/robot7/clock",
-                    "/robot7/xr1/inference/status"}
+                    "/robot7/xr1/inference/status", "/robot7/sim/stats"}
     assert {"/robot7/sim/reset", "/robot7/instruction"} <= pubs
