@@ -79,8 +79,8 @@ class PolicyNode(ServingNode):
             self._chunk_queue: deque = deque()
             self._chunk_gc = self.create_guard_condition(
                 lambda: self.robot.publish_chunks(self._drain()), callback_group=status)
-        # Plans and executed paths for RViz / Foxglove, sent by a thread of their own.
-        self._plans = (PlanPublisher(self, desc, cfg.plan_frame_id)
+        # Plans and executed paths for RViz / Foxglove, sent by a process of their own.
+        self._plans = (PlanPublisher(self, self.desc_path, cfg.plan_frame_id)
                        if cfg.publish_plans and cfg.role != "inference" else None)
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                                qos.DIAGNOSTICS_QOS)

@@ -30,7 +30,7 @@ def bridge_args(*extra: str) -> list[str]:
 
 
 def node_args(*extra: str) -> list[str]:
-    # No plan messages: their thread's GIL time shares these 2 cores with the control path the
+    # No plan messages: their process's CPU time shares these 2 cores with the control path the
     # node tests time; tests/viz/test_plan_topics.py tests them, bench/node_bench.py their cost.
     return [PY, "-m", "xr1_policy_node", "--config", "config/node.yaml",
             "--set", "publish_plans=false", *extra]

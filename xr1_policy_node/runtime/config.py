@@ -143,7 +143,7 @@ class NodeConfig:
     cmd_vel_stamped: bool = False
     # Publish each chunk's planned EE paths (xr1/plan/left|right, xr1/plan/markers) and the
     # EE paths of the last seconds (xr1/executed/left|right) for RViz / Foxglove, built and
-    # sent by a thread of their own, off the control thread (plan_publisher.py). Roles that
+    # sent by a process of their own, off the control process (plan_publisher.py). Roles that
     # drive the robot only.
     publish_plans: bool = True
     # Frame id of the planned and executed paths: the robot's base frame as the TF publisher
