@@ -90,8 +90,11 @@ def test_live_with_nothing_yet_then_a_bag_played_into_the_graph(bags, tmp_path):
     listens fills it (best effort subscriptions match the player's reliable publishers)."""
     out = tmp_path / "live.rrd"
     # 60 s: on a loaded 2-core machine the player's discovery and first frames take a while
+    # --namespace /: the bag's. "First seen" would lock onto whatever the graph still lists:
+    # a test that just ended leaves its namespaced topics there until their participants'
+    # leases expire (measured: the full suite's run saw nothing of the bag, alone it passed).
     live = Child("viz", [PY, "-m", "xr1_policy_node.viz", "--live", "--duration", "60",
-                         "--save", str(out)], tmp_path)
+                         "--namespace", "/", "--save", str(out)], tmp_path)
     try:
         deadline = time.monotonic() + 60
         while "viz: live" not in live.log():
