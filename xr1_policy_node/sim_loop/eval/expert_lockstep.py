@@ -28,8 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from xr1_msgs_py.command import command_knots
-from xr1_policy_node.sim_loop.eval.lockstep import write_outcomes
+from xr1_policy_node.sim_loop.eval.lockstep import joint_limits, submit_command, write_outcomes
 from xr1_policy_node.sim_loop.eval.run import parse_seeds
 
 WHOLE_MILESTONES = ("arrived", "reached", "grasped", "both_held", "handed_over", "placed")
@@ -148,21 +147,18 @@ def evaluate(opt: ExpertLockstepOptions, progress=print) -> list[ExpertOutcome]:
 def run_episode(sim, expert, ctl, clock, seed: int, opt: ExpertLockstepOptions,
                 desc) -> ExpertOutcome:
     """One episode: the bridge's expert -> Controller (executor) -> sim, one clock."""
-    from sim_bridge.commands import TrajectoryPoint
     from xr1_policy_node.runtime.chunk import Chunk
 
     spec = sim.reset(seed=seed)
     expert.reset()
     names = list(sim.index.position_joints)
     pidx = desc.indices(tuple(names))
-    lim = desc.limits.select(names)
-    limits = (np.asarray(lim.lower), np.asarray(lim.upper))
+    limits = joint_limits(desc, names)
     base_cols = sim.index.base_cols
     t0 = sim.time
     clock[0] = t0
     ctl.tick(t0)
     ctl.on_instruction(spec.instruction.encode(), t0)
-    lead = ctl.cfg.command_lead_s
     period = sim.cfg.expert_replan_steps * sim.cfg.expert_chunk_dt
     next_chunk, chunk_id, success_at, arrived_at = t0, 0, None, None
     cmd_tw, meas_tw, splices, last_chunk = [], [], [], 0
@@ -180,11 +176,7 @@ def run_episode(sim, expert, ctl, clock, seed: int, opt: ExpertLockstepOptions,
             next_chunk += period
         cmd = ctl.tick(t)
         if cmd is not None:
-            knots = command_knots(cmd.positions[pidx], cmd.velocities[pidx], lead,
-                                  ctl.cfg.command_brake_s, *limits)
-            sim.submit_trajectory(names, [TrajectoryPoint(list(p), list(v), (), tf)
-                                          for p, v, tf in knots], start_time=t)
-            sim.submit_twist(*(float(v) for v in cmd.base_twist))
+            submit_command(sim, cmd, t, ctl.cfg, names, pidx, limits)
             cmd_tw.append(np.asarray(cmd.base_twist, dtype=float))
             v = sim.data.qvel[sim.index.dof_adr[base_cols]]
             yaw = float(q[base_cols[2]])

@@ -126,8 +126,7 @@ def evaluate(opt: LockstepOptions, progress=print) -> list[LockstepOutcome]:
                               dict(CAMERAS), sim_cfg.camera_msaa_samples)
     names = list(sim.index.position_joints)
     pidx = desc.indices(tuple(names))
-    lim = desc.limits.select(names)
-    limits = (np.asarray(lim.lower), np.asarray(lim.upper))
+    limits = joint_limits(desc, names)
     outcomes = []
     with checkpoint_with_noise(opt.checkpoint, opt.noise_scale) as ckpt:
         spec = PolicySpec(robot_description=desc_path, checkpoint=ckpt,
@@ -162,9 +161,25 @@ def _prefix_len(req) -> int:
     return 0 if actions is None else len(actions)
 
 
+def joint_limits(desc, names) -> tuple[np.ndarray, np.ndarray]:
+    lim = desc.limits.select(names)
+    return np.asarray(lim.lower), np.asarray(lim.upper)
+
+
+def submit_command(sim, cmd, t: float, cfg: NodeConfig, names, pidx, limits) -> None:
+    """A tick's command to the sim as the node publishes it: the position joints' trajectory
+    from t (command_knots: the command's point and its rest point) and the base twist."""
+    from sim_bridge.commands import TrajectoryPoint
+
+    knots = command_knots(cmd.positions[pidx], cmd.velocities[pidx], cfg.command_lead_s,
+                          cfg.command_brake_s, *limits)
+    sim.submit_trajectory(names, [TrajectoryPoint(list(p), list(v), (), tf)
+                                  for p, v, tf in knots], start_time=t)
+    sim.submit_twist(*(float(v) for v in cmd.base_twist))
+
+
 def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, pidx, limits,
              camera_rate_hz: float) -> LockstepOutcome:
-    from sim_bridge.commands import TrajectoryPoint
     from sim_bridge.expert import arm_for
 
     spec = sim.reset(seed=seed)
@@ -172,7 +187,6 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
     clock[0] = t0
     ctl.tick(t0)
     ctl.on_instruction(spec.instruction.encode(), t0)
-    lead = ctl.cfg.command_lead_s
     next_frame, success_at = t0, None
     commanded, splices, last_chunk = [], [], 0
     m = sim.task.milestones
@@ -188,11 +202,7 @@ def _episode(sim, renderer, ctl, clock, seed: int, opt: LockstepOptions, names, 
             next_frame += 1.0 / camera_rate_hz
         cmd = ctl.tick(t)
         if cmd is not None:
-            knots = command_knots(cmd.positions[pidx], cmd.velocities[pidx], lead,
-                                  ctl.cfg.command_brake_s, *limits)
-            sim.submit_trajectory(names, [TrajectoryPoint(list(p), list(v), (), tf)
-                                          for p, v, tf in knots], start_time=t)
-            sim.submit_twist(*(float(v) for v in cmd.base_twist))
+            submit_command(sim, cmd, t, ctl.cfg, names, pidx, limits)
             commanded.append(cmd.positions[pidx])
             chunk_id = ctl.scheduler.chunk.chunk_id if ctl.scheduler.chunk is not None else 0
             if chunk_id != last_chunk:
