@@ -13,6 +13,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+from viz_wait import wait_until
 
 from xr1_policy_node.harness import SpinningNode
 from xr1_policy_node.kinematics import RobotDescription
@@ -21,15 +22,6 @@ from xr1_policy_node.kinematics.names import ROBOT_YAML
 ROOT = Path(__file__).resolve().parents[2]
 NS = f"/plans_{os.getpid()}"
 DESC = RobotDescription.load(ROBOT_YAML)
-
-
-def _wait(pred, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if v := pred():
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 class Paths(SpinningNode):
@@ -73,12 +65,12 @@ def test_chunks_and_states_come_out_as_paths_from_the_plan_process():
     plans = PlanPublisher(owner.node, ROBOT_YAML, frame_id="base_link")
     try:
         assert plans.alive
-        _wait(lambda: probe.node.count_publishers(f"{NS}/xr1/plan/left") > 0, 60,
+        wait_until(lambda: probe.node.count_publishers(f"{NS}/xr1/plan/left") > 0, 60,
               "the plan process's publisher")
         for k in range(40):  # a chunk and a state sample per 0.1 s of node time
             plans.watch(_controller(1 + k // 10, 10.0 + 0.1 * k), 10.0 + 0.1 * k)
             time.sleep(0.05)
-        _wait(lambda: probe.plans and probe.executed, 30, "a plan and an executed path")
+        wait_until(lambda: probe.plans and probe.executed, 30, "a plan and an executed path")
         plan = probe.plans[-1]
         assert plan.header.frame_id == "base_link" and len(plan.poses) == 30
         ee = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
@@ -125,4 +117,4 @@ def test_the_plan_process_ends_when_its_node_is_killed():
         # a zombie of init counts as gone: its state is Z
         with open(f"/proc/{child}/stat") as f:
             return f.read().split(") ", 1)[1].startswith("Z")
-    _wait(gone, 15, f"plan process {child} to end")
+    wait_until(gone, 15, f"plan process {child} to end")

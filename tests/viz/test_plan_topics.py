@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from viz_wait import wait_until
 
 from xr1_msgs_py.stamps import stamp_to_sec
 from xr1_policy_node.harness import Children, SpinningNode, with_ros_params
@@ -54,15 +55,6 @@ class Probe(SpinningNode):
             return [m for _, m in self.got.get(key, [])]
 
 
-def _wait(pred, timeout: float, what: str):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if v := pred():
-            return v
-        time.sleep(0.1)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
 def _run(tmp_path: Path, *node_sets: str):
     probe = Probe()
     kids = Children(tmp_path)
@@ -81,7 +73,7 @@ def _instruct(probe: Probe, kids: Children) -> None:
     def up():
         kids.check_alive("the node's status")
         return probe.msgs("status")
-    _wait(up, 120, "the node's status")
+    wait_until(up, 120, "the node's status", period=0.1)
     subprocess.run([PY, "-m", "xr1_msgs_py", "topic", "pub", f"/{NS}/instruction",
                     "std_msgs/msg/String", "{data: 'pick up the red cube'}", "--once",
                     "-w", "1"], cwd=ROOT, check=True, timeout=60)
@@ -91,8 +83,8 @@ def test_every_chunk_run_arrives_as_paths_and_markers_in_the_namespace(tmp_path)
     probe, kids = _run(tmp_path)
     try:
         _instruct(probe, kids)
-        _wait(lambda: len(probe.msgs("markers")) >= 4 and len(probe.msgs("executed/left")) >= 5,
-              90, "four plans and the executed path")
+        wait_until(lambda: len(probe.msgs("markers")) >= 4 and len(probe.msgs("executed/left")) >= 5,
+                   90, "four plans and the executed path", period=0.1)
     finally:
         kids.stop_all()  # nothing more arrives: the lists below are complete
         chunks = {(c.episode_id, c.chunk_id): c for c in probe.msgs("chunk")}
@@ -162,7 +154,7 @@ def test_publish_plans_false_publishes_no_plan(tmp_path):
     probe, kids = _run(tmp_path, "publish_plans=false")
     try:
         _instruct(probe, kids)
-        _wait(lambda: len(probe.msgs("chunk")) >= 3, 90, "three chunks")
+        wait_until(lambda: len(probe.msgs("chunk")) >= 3, 90, "three chunks", period=0.1)
         time.sleep(1.0)
         assert probe.msgs("markers") == [] and probe.msgs("plan/left") == []
         assert probe.msgs("executed/left") == []
