@@ -55,6 +55,32 @@ def test_a_bag_logs_cameras_robot_plans_timelines_and_events(bags, tmp_path):
               "/status/chunk_clock_scale", "/status/inference_latency_p50_ms", "/events"):
         assert e in ents, (e, sorted(ents))
     assert "/robot_description" in ents
+    # the URDF's links by rerun's importer, moved by the TF edges; its visuals, not collisions
+    assert "/world/robot_model/xr1_bimanual/visual_geometries/left_arm_link7/visual_0" in ents
+    assert "/world/tf" in ents and "/world/tf_root" in ents
+    assert not any("collision_geometries" in e for e in ents), sorted(ents)
+
+
+def test_a_bad_robot_description_is_an_event_and_the_rest_is_drawn(tmp_path):
+    import rerun as rr
+    from std_msgs.msg import String
+
+    from xr1_policy_node.viz.rerun_log import RerunLogger
+
+    rec = rr.RecordingStream("bad_urdf")
+    rec.save(str(tmp_path / "bad.rrd"))
+    logger = RerunLogger(rec)
+    for text in ("<robot name='x'><link", "<sdf/>", "<robot name='x'/>"):
+        assert logger.log("robot_description", String(data=text), 0.0)
+    assert logger.log("instruction", String(data="pick up the cube"), 0.1)
+    rec.flush()
+    del rec
+    out = subprocess.run([str(Path(PY).parent / "rerun"), "rrd", "print", "-vvv",
+                          str(tmp_path / "bad.rrd")], capture_output=True, text=True,
+                         timeout=120, check=True).stdout
+    for why in ("not XML", "the root element is <sdf>", "it has no <link>"):
+        assert f"robot description not drawn: {why}" in out
+    assert "pick up the cube" in out and "robot_model" not in out
 
 
 def test_a_bag_without_the_plan_topics_opens_with_what_it_has(bags, tmp_path):
@@ -89,12 +115,11 @@ def test_live_with_nothing_yet_then_a_bag_played_into_the_graph(bags, tmp_path):
     """An empty graph: the viewer runs and logs nothing; a bag played into a namespace while it
     listens fills it (best effort subscriptions match the player's reliable publishers)."""
     out = tmp_path / "live.rrd"
-    # 60 s: on a loaded 2-core machine the player's discovery and first frames take a while
-    # --namespace /: the bag's. "First seen" would lock onto whatever the graph still lists:
-    # a test that just ended leaves its namespaced topics there until their participants'
-    # leases expire (measured: the full suite's run saw nothing of the bag, alone it passed).
+    # 60 s: on a loaded 2-core machine the player's discovery and first frames take a while.
+    # No --namespace: the bag's first message decides. A test that just ended leaves its
+    # namespaced topics listed until their participants' leases expire; they must not.
     live = Child("viz", [PY, "-m", "xr1_policy_node.viz", "--live", "--duration", "60",
-                         "--namespace", "/", "--save", str(out)], tmp_path)
+                         "--save", str(out)], tmp_path)
     try:
         deadline = time.monotonic() + 60
         while "viz: live" not in live.log():

@@ -3,7 +3,7 @@
   --bag DIR     a recorded bag (ours, or any rosbag2 MCAP with the stack's topics); a bag
                 without the plan topics opens with what it has
   --live        the ROS graph: subscribes (only) to one robot's topics in any namespace
-                (--namespace, else the first one a topic of the stack appears in); an empty
+                (--namespace, else the first one a message of the stack arrives in); an empty
                 graph shows an empty viewer that fills when data arrives
 
 Serves rerun's web viewer, bundled in the rerun-sdk wheel (no internet), on --port and prints
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--bag", metavar="DIR", help="a recorded bag directory (or .mcap file)")
     src.add_argument("--live", action="store_true", help="subscribe to the ROS graph")
-    ap.add_argument("--namespace", help="the robot's namespace (default: the first one seen)")
+    ap.add_argument("--namespace", help="the robot's namespace (default: the first one a message arrives in)")
     ap.add_argument("--port", type=int, default=DEFAULT_PORT, help="web viewer port (HTTP)")
     ap.add_argument("--grpc-port", type=int, default=DEFAULT_GRPC_PORT,
                     help="port the page reads the data from (gRPC)")

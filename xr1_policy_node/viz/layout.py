@@ -15,7 +15,7 @@ def blueprint(fixed_frame: str = FIXED_FRAME, playing: bool = False) -> rrb.Blue
     live viewer follows the newest data)."""
     cameras = rrb.Horizontal(*(rrb.Spatial2DView(name=key, origin=f"/cameras/{key}")
                                for key in CAMERA_KEYS), name="cameras")
-    world = rrb.Spatial3DView(name=f"robot (TF), planned and executed EE paths, in {fixed_frame}",
+    world = rrb.Spatial3DView(name=f"robot, planned and executed EE paths, in {fixed_frame}",
                               origin="/world")
     plots = rrb.Vertical(
         rrb.TimeSeriesView(name="gripper [m]", origin="/gripper"),

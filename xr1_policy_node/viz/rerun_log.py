@@ -10,6 +10,11 @@ Entities (what the blueprint in `layout.py` lays out):
   cameras/<key>                 the three camera streams (raw, or JPEG with --jpeg-quality)
   world/robot                   the robot as its TF tree: a bone from each frame's parent to it,
                                 in the tree's root (odom), at most every TF_PERIOD_S
+  world/robot_model             the robot's links as the URDF draws them (rerun's own URDF
+                                importer), each on its link's frame
+  world/tf                      every TF edge as a rerun frame relation (parent_frame ->
+                                child_frame), the moving ones at most every TF_PERIOD_S; the
+                                tree's root hangs from the world entity (tf#/world)
   robot_description             the URDF's text
   world/plan/<arm>              each chunk's planned EE path (xr1/plan/<arm>), put in odom by TF
   world/executed/<arm>          the EE path of the last seconds (xr1/executed/<arm>)
@@ -23,6 +28,7 @@ Entities (what the blueprint in `layout.py` lays out):
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import rerun as rr
@@ -67,6 +73,8 @@ class RerunLogger:
         self.tf = TfBuffer()
         self.root = "odom"  # the TF tree's root: the world entity's frame
         self._robot_drawn = -math.inf
+        self._moving: dict[str, tuple] = {}  # child -> (parent, xyz, xyzw): the newest /tf edge
+        self._hung_root = ""  # the root last hung from tf#/world
 
     # ------------------------------------------------------------------ time
     def _at(self, t: float) -> None:
@@ -126,17 +134,32 @@ class RerunLogger:
         self._urdf = msg.data
         self._log("robot_description", rr.TextDocument(msg.data, media_type="text/plain"),
                   static=True)
+        try:
+            visuals = urdf_visuals(msg.data)
+        except ValueError as exc:  # rerun's importer would only print its error: say it here
+            self._log("events", rr.TextLog(f"robot description not drawn: {exc}", level="WARN"))
+            return
+        # Its links land on frames named as the URDF's links, which the TF edges below move.
+        rr.log_file_from_contents("robot_description.urdf", visuals,
+                                  entity_path_prefix="world/robot_model", static=True,
+                                  recording=self.rec)
         self._log("events", rr.TextLog(f"robot description: {len(msg.data)} bytes of URDF",
                                        level="INFO"))
 
     def _tf(self, name: str, msg, t: float) -> None:
         """Into the TF buffer; the robot is drawn from it (a bone from each frame's parent to
-        it, in the tree's root, odom) at most every TF_PERIOD_S of stamp time."""
+        it, in the tree's root, odom) at most every TF_PERIOD_S of stamp time, and its edges
+        are given to rerun as frame relations (which move the URDF's links)."""
         static = name == "/tf_static"
         for tr in msg.transforms:
             v, q = tr.transform.translation, tr.transform.rotation
             self.tf.set(tr.header.frame_id, tr.child_frame_id,
                         homogeneous((v.x, v.y, v.z), (q.x, q.y, q.z, q.w)))
+            edge = (tr.header.frame_id, (v.x, v.y, v.z), (q.x, q.y, q.z, q.w))
+            if static:
+                self._relation(tr.child_frame_id, *edge, static=True)
+            else:
+                self._moving[tr.child_frame_id] = edge
         if static or t < self._robot_drawn + TF_PERIOD_S and t >= self._robot_drawn:
             return
         self._robot_drawn = t
@@ -145,6 +168,17 @@ class RerunLogger:
             self.root = root
             self._log("world/robot", rr.LineStrips3D(bones, colors=[(200, 200, 210)],
                                                      radii=[0.008]))
+            if root != self._hung_root:  # the tree's root is where the world entity is
+                self._hung_root = root
+                self._log("world/tf_root", rr.Transform3D(parent_frame="tf#/world",
+                                                          child_frame=root), static=True)
+        for child, edge in self._moving.items():
+            self._relation(child, *edge)
+
+    def _relation(self, child: str, parent: str, xyz, xyzw, static: bool = False) -> None:
+        self._log("world/tf", rr.Transform3D(translation=xyz, quaternion=rr.Quaternion(xyzw=xyzw),
+                                             parent_frame=parent, child_frame=child),
+                  static=static)
 
     def _joints(self, name: str, msg, t: float) -> None:
         for arm in ARMS:
@@ -250,3 +284,25 @@ class RerunLogger:
                 self._log(path, rr.Points3D(pts, colors=colors, radii=[m.scale.x / 2]))
             elif m.type == Marker.TEXT_VIEW_FACING:
                 self._log("plan_label", rr.TextDocument(m.text))
+
+
+def urdf_visuals(text: str) -> bytes:
+    """The URDF without its collision shapes (the importer draws both, one inside the other)
+    and with each visual's named colour written in it (the importer does not look the robot's
+    materials up); ValueError saying why when it is not a URDF: XML with a <robot> root that has links."""
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise ValueError(f"not XML ({exc})") from None
+    if root.tag != "robot":
+        raise ValueError(f"the root element is <{root.tag}>, not <robot>")
+    if root.find("link") is None:
+        raise ValueError("it has no <link>")
+    colors = {m.get("name"): m.find("color") for m in root.findall("material")}
+    for link in root.iter("link"):
+        for shape in link.findall("collision"):
+            link.remove(shape)
+        for material in link.iter("material"):  # a named robot-level colour, put in place
+            if material.find("color") is None and colors.get(material.get("name")) is not None:
+                material.append(colors[material.get("name")])
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True)

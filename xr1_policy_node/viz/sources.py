@@ -3,7 +3,9 @@ truncated one shows up to where it reads) or the live ROS graph (subscribe only,
 namespace, best effort where the publisher may be either).
 
 Both hand each message to `RerunLogger.log` under its name relative to the robot's namespace.
-The namespace is the one given, else the first that a topic of the stack shows up in.
+The namespace is the one given, else that of the first message of the stack that arrives
+(not the first topic the graph lists: a node that just ended stays listed until its lease
+expires, and would claim the viewer while sending nothing).
 """
 
 from __future__ import annotations
@@ -36,23 +38,35 @@ def split_name(topic: str) -> tuple[str, str] | None:
 
 
 class NamespaceFilter:
-    """Keeps one robot's topics: `namespace` as given ("/robot1"), or the first one seen."""
+    """Keeps one robot's topics: `namespace` as given ("/robot1"), or the first one a message
+    arrives in."""
 
     def __init__(self, namespace: str | None) -> None:
         self.namespace = None if namespace is None else "/" + namespace.strip("/")
         if self.namespace == "/":
             self.namespace = "/"
 
-    def relative(self, topic: str) -> str | None:
+    def split(self, topic: str) -> tuple[str, str] | None:
+        """(namespace, relative name) of a topic that may be this robot's; None for one the
+        viewer does not show or another robot's."""
         split = split_name(topic)
-        if split is None:
+        if split is None or split[0] not in ("", self.namespace or split[0]):
             return None
-        ns, rel = split
-        if ns == "":  # /tf, /tf_static, /diagnostics: shared by every robot
-            return rel
+        return split
+
+    def accept(self, ns: str) -> bool:
+        """Whether a message in `ns` is this robot's; the first one decides, when none was
+        given. The globals ("") are every robot's and decide nothing."""
+        if ns == "":
+            return True
         if self.namespace is None:
             self.namespace = ns
-        return rel if ns == self.namespace else None
+        return ns == self.namespace
+
+    def relative(self, topic: str) -> str | None:
+        """The relative name of a message on `topic` that is this robot's (it may decide)."""
+        split = self.split(topic)
+        return split[1] if split is not None and self.accept(split[0]) else None
 
 
 def _msg_class(type_name: str):
@@ -111,6 +125,7 @@ class LiveSource:
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.subscribed: dict[str, str] = {}  # topic -> type
+        self._subs: dict[str, object] = {}  # topic -> its subscription
         self._lock = threading.Lock()
         self.node.create_timer(discover_s, self.discover)
 
@@ -119,14 +134,17 @@ class LiveSource:
         return self._names.namespace
 
     def discover(self) -> None:
+        """Subscribe to the shown topics that appeared; while no message has decided the
+        namespace, to every robot's, and once one has, drop the others'."""
         from xr1_msgs_py import qos
 
         for topic, types in self.node.get_topic_names_and_types():
             if topic in self.subscribed or not types:
                 continue
-            rel = self._names.relative(topic)
-            if rel is None:
+            split = self._names.split(topic)
+            if split is None:
                 continue
+            ns, rel = split
             cls = _msg_class(types[0])
             if cls is None:
                 continue
@@ -135,8 +153,13 @@ class LiveSource:
             else:  # best effort (volatile) matches any publisher
                 profile = qos.SENSOR_QOS if rel in CAMERA_TOPICS else _best_effort(
                     qos.QOS_BY_TOPIC.get(rel, qos.STATUS_QOS))
-            self.node.create_subscription(cls, topic, lambda m, r=rel: self._on(r, m), profile)
+            self._subs[topic] = self.node.create_subscription(
+                cls, topic, lambda m, n=ns, r=rel: self._on(n, r, m), profile)
             self.subscribed[topic] = types[0]
+        if self.namespace is not None:
+            for topic in [t for t in self._subs if self._names.split(t) is None]:
+                self.node.destroy_subscription(self._subs.pop(topic))
+                del self.subscribed[topic]
 
     def _latched(self, topic: str) -> bool:
         """Every publisher offers transient local (a volatile one, as `bag play` is, would not
@@ -147,10 +170,11 @@ class LiveSource:
         return bool(pubs) and all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
                                   for p in pubs)
 
-    def _on(self, rel: str, msg) -> None:
+    def _on(self, ns: str, rel: str, msg) -> None:
         now = self.node.get_clock().now().nanoseconds * 1e-9
         with self._lock:
-            self._log(rel, msg, now)
+            if self._names.accept(ns):
+                self._log(rel, msg, now)
 
     def spin(self, duration_s: float | None = None) -> None:
         end = None if duration_s is None else time.monotonic() + duration_s
