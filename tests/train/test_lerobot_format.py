@@ -74,16 +74,30 @@ def test_read_back_it_gives_the_bags_samples_and_labels(exported, tmp_path):
     np.testing.assert_allclose(e.stamps - e.stamps[0], ref.stamps - ref.stamps[0], atol=1e-6)
 
 
-def test_train_from_a_lerobot_directory(exported, tmp_path):
+def test_training_from_the_export_loses_alike_to_training_from_the_bag(exported, tmp_path):
+    """A LeRobot directory trains and exports a policy. With the same samples, seed and init,
+    training from the export and from the bag it came from (labels derived through the sim's
+    map) give the same losses, to the float32 rounding of the dataset's timestamps (the labels'
+    only difference, as above). 20 steps here; issue 35's note shows 100 on 240 demos."""
     from xr1_policy_node.model import Policy
     from xr1_policy_node.train.__main__ import main
     from xr1_policy_node.train.preset import init_small_checkpoint
 
-    _, spec, ds = exported
+    bag, spec, ds = exported
+    plain = _strip_chunks(bag, tmp_path / "bags" / "plain")
     init = init_small_checkpoint(tmp_path / "init", seed=1, instructions=[spec.instruction])
-    assert main(["--data", str(ds), "--init", str(init), "--out", str(tmp_path / "run"), "--steps", "2",
-                 "--batch-size", "2", "--val-episodes", "0", "--export", str(tmp_path / "policy")]) == 0
+    common = ["--init", str(init), "--steps", "20", "--batch-size", "2", "--val-episodes", "0",
+              "--seed", "0", "--ckpt-every", "20", "--include-failed"]
+    assert main(["--data", str(plain), "--topic-map", str(SIM_MAP), "--out", str(tmp_path / "bag"),
+                 *common]) == 0
+    assert main(["--data", str(ds), "--out", str(tmp_path / "lerobot"), *common,
+                 "--export", str(tmp_path / "policy")]) == 0
     assert Policy.from_checkpoint(tmp_path / "policy").cfg.chunk_size == 30
+    runs = [json.loads((tmp_path / run / "history.json").read_text()) for run in ("bag", "lerobot")]
+    assert [len(r) for r in runs] == [20, 20]
+    losses = np.array([[rec["total"] for rec in r] for r in runs])
+    assert np.all(np.isfinite(losses)) and np.ptp(losses[0]) > 0  # batches differ step to step
+    np.testing.assert_allclose(losses[1], losses[0], rtol=1e-3)
 
 
 def test_bad_datasets_are_refused_or_skipped_with_reasons(exported, tmp_path, capsys):
