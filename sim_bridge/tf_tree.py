@@ -11,13 +11,12 @@ geometry_msgs/Transform.
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from xr1_policy_node.kinematics.urdf import rpy_to_matrix
+from xr1_policy_node.kinematics.urdf import parse_urdf, rpy_to_matrix
 
 
 def matrix_to_quat_xyzw(r: np.ndarray) -> np.ndarray:
@@ -92,11 +91,9 @@ class TfTree:
 
     def __init__(self, urdf_xml: str) -> None:
         try:
-            robot = ET.fromstring(urdf_xml)
-        except ET.ParseError as err:
-            raise ValueError(f"robot_description is not XML: {err}") from err
-        if robot.tag != "robot":
-            raise ValueError(f"robot_description: root element is <{robot.tag}>, not <robot>")
+            robot = parse_urdf(urdf_xml)
+        except ValueError as err:
+            raise ValueError(f"robot_description: {err}") from None
         self.links = [link.get("name") for link in robot.findall("link")]
         self.joints: list[_Joint] = []
         for j in robot.findall("joint"):

@@ -36,6 +36,17 @@ class UrdfError(ValueError):
     """The MJCF has something this generator cannot express in URDF."""
 
 
+def parse_urdf(text: str) -> ET.Element:
+    """The <robot> element of a URDF's text; ValueError naming why it is not one."""
+    try:
+        robot = ET.fromstring(text)
+    except ET.ParseError as err:
+        raise ValueError(f"not XML ({err})") from None
+    if robot.tag != "robot":
+        raise ValueError(f"the root element is <{robot.tag}>, not <robot>")
+    return robot
+
+
 def _num(x: float) -> str:
     x = float(x)
     return "0" if abs(x) < 1e-12 else repr(x)

@@ -35,6 +35,7 @@ import rerun as rr
 
 from xr1_msgs_py.image import image_to_numpy
 from xr1_msgs_py.stamps import stamp_to_sec
+from xr1_policy_node.kinematics.urdf import parse_urdf
 from xr1_policy_node.viz.tf_buffer import TfBuffer, homogeneous
 
 CAMERA_KEYS = ("ego", "left_wrist", "right_wrist")
@@ -289,13 +290,8 @@ class RerunLogger:
 def urdf_visuals(text: str) -> bytes:
     """The URDF without its collision shapes (the importer draws both, one inside the other)
     and with each visual's named colour written in it (the importer does not look the robot's
-    materials up); ValueError saying why when it is not a URDF: XML with a <robot> root that has links."""
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise ValueError(f"not XML ({exc})") from None
-    if root.tag != "robot":
-        raise ValueError(f"the root element is <{root.tag}>, not <robot>")
+    materials up); ValueError saying why when it is not a URDF with links."""
+    root = parse_urdf(text)
     if root.find("link") is None:
         raise ValueError("it has no <link>")
     colors = {m.get("name"): m.find("color") for m in root.findall("material")}
