@@ -146,3 +146,5 @@ def test_live_with_nothing_yet_then_a_bag_played_into_the_graph(bags, tmp_path):
     ents = entities(out)
     assert "/cameras/ego" in ents and "/world/plan/left" in ents, sorted(ents)
     assert "/world/robot" in ents and "/gripper/left/measured" in ents, sorted(ents)
+    # the latched description, played once at the start, reached the late subscriber
+    assert "/robot_description" in ents and "/world/tf_root" in ents, sorted(ents)

@@ -41,7 +41,7 @@ def write_bag(out: Path, seconds: float = 4.0, plans: bool = True) -> Path:
     from xr1_policy_node.kinematics import RobotDescription, RobotModel
     from xr1_policy_node.kinematics.names import ROBOT_YAML
     from xr1_policy_node.kinematics.urdf import robot_urdf
-    from xr1_policy_node.recording import EpisodeRecorder
+    from xr1_policy_node.recording import EpisodeRecorder, qos_profile
 
     desc = RobotDescription.load(ROBOT_YAML)
     model = RobotModel(desc)
@@ -66,6 +66,11 @@ def write_bag(out: Path, seconds: float = 4.0, plans: bool = True) -> Path:
     def put(topic: str, msg, t: float) -> None:
         assert rec.write(topic, msg, int(round(t * 1e9)))
 
+    # latched as the bridge offers them (as `recording record` stores them): `bag play` offers
+    # them transient local again, so a viewer that subscribes late still gets them
+    for topic, type_name in (("/robot_description", "std_msgs/msg/String"),
+                             ("/tf_static", "tf2_msgs/msg/TFMessage")):
+        assert rec.add_topic(topic, type_name, [qos_profile(durability="transient_local", depth=1)])
     put("/robot_description", String(data=urdf), 0.01)
     put("/tf_static", tf_msg(tree.fixed(), 0.01), 0.01)
     put("/instruction", String(data="pick up the red cube"), 0.05)
