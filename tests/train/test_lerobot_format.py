@@ -60,6 +60,33 @@ def test_the_export_is_the_documented_v3_layout(exported):
     np.testing.assert_array_equal(np.array(table["action"].to_pylist())[:-1], state[1:])
 
 
+def test_episodes_stream_into_row_groups_and_files_roll_over(exported, tmp_path, monkeypatch):
+    """The writer holds one episode at a time: each is a row group of its own, and past
+    DATA_FILE_MB the next episode begins a new data file; every episode reads back whole."""
+    import pyarrow.parquet as pq
+
+    from xr1_policy_node.data import lerobot_format as lf
+
+    _, spec, ds = exported
+    [one] = [s for _, s, _ in lf.read_dataset(ds, ("ego", "left_wrist", "right_wrist"))]
+    monkeypatch.setattr(lf, "DATA_FILE_MB", 1e-6)  # every episode past the limit
+    with lf.DatasetWriter(tmp_path / "multi", list(DESC.joint_order)) as w:
+        for _ in range(3):
+            w.add(one)
+        info = w.close()
+    files = sorted((tmp_path / "multi/data/chunk-000").glob("*.parquet"))
+    assert [f.name for f in files] == ["file-000.parquet", "file-001.parquet", "file-002.parquet"]
+    assert [pq.ParquetFile(f).metadata.num_row_groups for f in files] == [1, 1, 1]
+    assert info["total_episodes"] == 3 and info["total_frames"] == 3 * FRAMES
+    back = [s for _, s, _ in lf.read_dataset(tmp_path / "multi", ("ego",))]
+    assert len(back) == 3
+    for s in back:
+        np.testing.assert_array_equal(s.joint_positions, one.joint_positions)
+        np.testing.assert_array_equal(s.images["ego"], one.images["ego"])
+    with pytest.raises(lf.LeRobotFormatError, match="exists and is not empty"):
+        lf.DatasetWriter(tmp_path / "multi", list(DESC.joint_order))
+
+
 def test_read_back_it_gives_the_bags_samples_and_labels(exported, tmp_path):
     bag, spec, ds = exported
     [e] = read_demos([ds], DEFAULT_ROBOT, ReaderOptions(require_success=False)).episodes

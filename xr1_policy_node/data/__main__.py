@@ -58,25 +58,47 @@ def main(argv: list[str] | None = None) -> int:
     opt = ReaderOptions(topic_map=args.topic_map, **({"require_success": not args.include_failed}
                                                       if args.cmd == "export" else {}))
     try:
-        demos = read_demos(args.paths, progress=True, keep=args.cmd == "export", opt=opt)
+        if args.cmd == "export":
+            from .lerobot_format import LeRobotFormatError
+
+            try:
+                report = export_lerobot(args.paths, args.lerobot, opt, args.robot_type)
+            except LeRobotFormatError as e:
+                print(f"error: {e}", file=sys.stderr)
+                return 2
+            print(json.dumps(report, indent=2))
+            return 0
+        demos = read_demos(args.paths, progress=True, keep=False, opt=opt)
     except DatasetError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    if args.cmd == "export":
-        from .lerobot_format import LeRobotFormatError, series_from_episodes, write_dataset
-        from .reader import DEFAULT_ROBOT
-
-        try:
-            info = write_dataset(args.lerobot, *series_from_episodes(demos.episodes, DEFAULT_ROBOT),
-                                 robot_type=args.robot_type)
-        except LeRobotFormatError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        print(json.dumps({**demos.report(), "lerobot": args.lerobot, "episodes": info["total_episodes"],
-                          "frames": info["total_frames"], "fps": info["fps"]}, indent=2))
-        return 0
     print(json.dumps(demos.report(), indent=2))
     return 0
+
+
+def export_lerobot(paths: list[str], out: str, opt, robot_type: str = "") -> dict:
+    """Recordings -> a LeRobot v3.0 dataset, one episode in memory at a time; the reader's
+    report (skips with their reasons) with the dataset's totals. DatasetError when no
+    recording is usable (nothing is written then)."""
+    from xr1_policy_node.kinematics.description import RobotDescription
+
+    from .lerobot_format import DatasetWriter, series_of
+    from .reader import DEFAULT_ROBOT, Demos, iter_episodes, no_usable
+
+    demos = Demos([])
+    names = list(RobotDescription.load(DEFAULT_ROBOT).joint_order)
+    with DatasetWriter(out, names, robot_type) as writer:
+        for bag, episode, why in iter_episodes(paths, DEFAULT_ROBOT, opt, progress=True):
+            if episode is None:
+                demos.skipped[str(bag)] = why
+                continue
+            writer.add(series_of(episode))
+            demos.kept_counts.append(len(episode))
+        if not demos.kept_counts:
+            raise no_usable(demos.skipped, paths)
+        info = writer.close()
+    return {**demos.report(), "lerobot": out, "episodes": info["total_episodes"],
+            "frames": info["total_frames"], "fps": info["fps"]}
 
 
 if __name__ == "__main__":

@@ -8,7 +8,8 @@
                                        data/file_index, dataset_from_index, dataset_to_index, ...
     data/chunk-000/file-000.parquet    one row a frame: observation.state, action,
                                        observation.images.<view>, timestamp, frame_index,
-                                       episode_index, index, task_index
+                                       episode_index, index, task_index; one row group an
+                                       episode, the next file begun past DATA_FILE_MB
 
 What xr1 writes, one row per camera frame of a recording (its ego frames):
 - `observation.state`: the robot's joint positions (the robot description's joint order, its
@@ -19,6 +20,8 @@ What xr1 writes, one row per camera frame of a recording (its ego frames):
 - `observation.base_twist` (vx, vy, wz in the base frame) where the recording has a base;
 - `observation.images.{ego,left_wrist,right_wrist}`: dtype `image`, PNG in the parquet
   (lossless, so training from the export sees the bag's pixels).
+Writing and reading both hold one episode at a time (DatasetWriter; read_dataset reads an
+episode's row groups only), so a dataset need not fit in memory.
 Read back, the labels are derived from `observation.state` exactly as from a bag's joint states
 (data/labels.py); a dataset of another robot with the same joint names trains the same way.
 Reading takes `image` features (PNG/JPEG bytes in the parquet) and `video` features (mp4, one
@@ -29,7 +32,7 @@ from __future__ import annotations
 
 import io
 import json
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -81,86 +84,154 @@ def _stats(x: np.ndarray) -> dict[str, list]:
     return {**{k: np.asarray(v, dtype=float).tolist() for k, v in out.items()}, "count": [int(x.shape[0])]}
 
 
-def write_dataset(out: Path | str, episodes: Iterable[FrameSeries], fps: float, joint_names: list[str],
-                  robot_type: str = "") -> dict:
-    """Write the episodes as one LeRobot v3.0 dataset (a single data file); returns info.json."""
-    import pandas as pd
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+DATA_FILE_MB = 100  # a data file is closed past this size and the next one begun (as LeRobot)
+IMAGE_STATS_STRIDE = 8  # image stats over every 8th pixel of each axis of every frame
 
-    out = Path(out)
-    if out.exists() and any(out.iterdir()):
-        raise LeRobotFormatError(f"{out}: exists and is not empty")
-    episodes = list(episodes)
-    if not episodes:
-        raise LeRobotFormatError(f"{out}: no episodes to write")
-    views = sorted(episodes[0].images)
-    has_twist = all(e.base_twist is not None for e in episodes)
-    tasks: dict[str, int] = {}
-    cols: dict[str, list] = {k: [] for k in (STATE, ACTION, "timestamp", "frame_index", "episode_index",
-                                             "index", "task_index", *(IMAGE_PREFIX + v for v in views))}
-    if has_twist:
-        cols[TWIST] = []
-    ep_rows, index = [], 0
-    for ei, e in enumerate(episodes):
-        n = len(e.timestamps)
-        ti = tasks.setdefault(e.task, len(tasks))
+
+class DatasetWriter:
+    """Writes a LeRobot v3.0 dataset one episode at a time: each episode is a row group of the
+    current data file (a new file past DATA_FILE_MB), so memory holds one episode's images, the
+    joint columns and a strided sample of the pixels for the image stats (LeRobot also takes
+    them from a sample), never the whole dataset. `close()` writes meta/ and returns info.json.
+
+        with DatasetWriter(out, joint_names) as w:
+            for series in episodes:
+                w.add(series)
+    """
+
+    def __init__(self, out: Path | str, joint_names: list[str], robot_type: str = "") -> None:
+        out = Path(out)
+        if out.exists() and any(out.iterdir()):
+            raise LeRobotFormatError(f"{out}: exists and is not empty")
+        self.out, self.joint_names, self.robot_type = out, list(joint_names), robot_type
+        self.views: list[str] = []
+        self.has_twist: bool | None = None
+        self.tasks: dict[str, int] = {}
+        self.ep_rows: list[dict] = []
+        self.index = 0
+        self.file_index = 0
+        self._writer = None
+        self._cols: dict[str, list] = {}  # the small columns, all episodes (stats)
+        self._pixels: dict[str, list[np.ndarray]] = {}  # view -> strided samples, uint8
+        self._spans: list[tuple[int, float]] = []  # (frames - 1, seconds) an episode: the fps
+        self._shape: tuple[int, int] = (0, 0)
+
+    def __enter__(self) -> DatasetWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    def add(self, e: FrameSeries) -> None:
+        import pyarrow as pa
+
+        if not self.views:
+            self.views = sorted(e.images)
+            self.has_twist = e.base_twist is not None
+            self._shape = tuple(int(v) for v in e.images[self.views[0]].shape[1:3])
+            self._cols = {k: [] for k in (STATE, ACTION, TWIST, "timestamp", "frame_index",
+                                          "episode_index", "index", "task_index")}
+            self._pixels = {v: [] for v in self.views}
+        if sorted(e.images) != self.views or (e.base_twist is not None) != self.has_twist:
+            raise LeRobotFormatError(f"{e.name}: views {sorted(e.images)}, base twist "
+                                     f"{e.base_twist is not None}; the first episode had "
+                                     f"{self.views}, {self.has_twist}")
+        n, ei = len(e.timestamps), len(self.ep_rows)
+        ti = self.tasks.setdefault(e.task, len(self.tasks))
         q = np.asarray(e.joint_positions, np.float64)
-        cols[STATE] += list(q)
-        cols[ACTION] += list(np.concatenate([q[1:], q[-1:]]))
-        cols["timestamp"] += list(np.asarray(e.timestamps - e.timestamps[0], np.float32))
-        cols["frame_index"] += list(range(n))
-        cols["episode_index"] += [ei] * n
-        cols["index"] += list(range(index, index + n))
-        cols["task_index"] += [ti] * n
-        for v in views:
-            cols[IMAGE_PREFIX + v] += [{"bytes": _png(img), "path": None} for img in e.images[v]]
-        if has_twist:
-            cols[TWIST] += list(np.asarray(e.base_twist, np.float64))
-        ep_rows.append({"episode_index": ei, "tasks": [e.task], "length": n, "data/chunk_index": 0,
-                        "data/file_index": 0, "dataset_from_index": index, "dataset_to_index": index + n,
-                        "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0})
-        index += n
-    # float64, as recorded: labels derived from the export equal those from the bag, bit for bit
-    vec = lambda k, w: pa.array([np.asarray(r, np.float64) for r in cols[k]], type=pa.list_(pa.float64(), w))  # noqa: E731
-    image = pa.struct([("bytes", pa.binary()), ("path", pa.string())])
-    arrays = {STATE: vec(STATE, len(joint_names)), ACTION: vec(ACTION, len(joint_names)),
-              **({TWIST: vec(TWIST, 3)} if has_twist else {}),
-              **{IMAGE_PREFIX + v: pa.array(cols[IMAGE_PREFIX + v], type=image) for v in views},
-              "timestamp": pa.array(cols["timestamp"], pa.float32()),
-              **{k: pa.array(cols[k], pa.int64()) for k in ("frame_index", "episode_index", "index", "task_index")}}
-    (out / "data/chunk-000").mkdir(parents=True, exist_ok=True)
-    pq.write_table(pa.table(arrays), out / DATA_PATH.format(chunk_index=0, file_index=0))
-    (out / "meta/episodes/chunk-000").mkdir(parents=True, exist_ok=True)
-    pq.write_table(pa.Table.from_pylist(ep_rows), out / EPISODES_PATH)
-    pd.DataFrame({"task_index": list(tasks.values())}, index=list(tasks)).to_parquet(out / TASKS_PATH)
+        cols = {STATE: q, ACTION: np.concatenate([q[1:], q[-1:]]),
+                "timestamp": np.asarray(e.timestamps - e.timestamps[0], np.float32),
+                "frame_index": np.arange(n), "episode_index": np.full(n, ei),
+                "index": np.arange(self.index, self.index + n), "task_index": np.full(n, ti)}
+        if self.has_twist:
+            cols[TWIST] = np.asarray(e.base_twist, np.float64)
+        for k, v in cols.items():
+            self._cols[k].append(v)
+        if n > 1:
+            self._spans.append((n - 1, float(e.timestamps[-1] - e.timestamps[0])))
+        # float64, as recorded: labels derived from the export equal those from the bag, bit for bit
+        vec = lambda x, w: pa.FixedSizeListArray.from_arrays(pa.array(x.ravel(), pa.float64()), w)  # noqa: E731
+        image = pa.struct([("bytes", pa.binary()), ("path", pa.string())])
+        arrays = {STATE: vec(cols[STATE], q.shape[1]), ACTION: vec(cols[ACTION], q.shape[1]),
+                  **({TWIST: vec(cols[TWIST], 3)} if self.has_twist else {}),
+                  **{IMAGE_PREFIX + v: pa.array([{"bytes": _png(img), "path": None}
+                                                 for img in e.images[v]], type=image)
+                     for v in self.views},
+                  "timestamp": pa.array(cols["timestamp"], pa.float32()),
+                  **{k: pa.array(cols[k], pa.int64())
+                     for k in ("frame_index", "episode_index", "index", "task_index")}}
+        for v in self.views:
+            st = IMAGE_STATS_STRIDE
+            self._pixels[v].append(np.ascontiguousarray(e.images[v][:, ::st, ::st]).reshape(-1, 3))
+        table = pa.table(arrays)
+        self._write(table)
+        self.ep_rows.append({"episode_index": ei, "tasks": [e.task], "length": n,
+                             "data/chunk_index": 0, "data/file_index": self.file_index,
+                             "dataset_from_index": self.index, "dataset_to_index": self.index + n,
+                             "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0})
+        self.index += n
 
-    h, w = episodes[0].images[views[0]].shape[1:3]
-    scalar = lambda dt: {"dtype": dt, "shape": [1], "names": None}  # noqa: E731
-    features = {STATE: {"dtype": "float64", "shape": [len(joint_names)], "names": list(joint_names)},
-                ACTION: {"dtype": "float64", "shape": [len(joint_names)], "names": list(joint_names)},
-                **({TWIST: {"dtype": "float64", "shape": [3], "names": ["vx", "vy", "wz"]}} if has_twist else {}),
-                **{IMAGE_PREFIX + v: {"dtype": "image", "shape": [int(h), int(w), 3],
-                                      "names": ["height", "width", "channels"]} for v in views},
-                "timestamp": scalar("float32"), "frame_index": scalar("int64"),
-                "episode_index": scalar("int64"), "index": scalar("int64"), "task_index": scalar("int64")}
-    info = {"codebase_version": CODEBASE_VERSION, "robot_type": robot_type or None,
-            "total_episodes": len(episodes), "total_frames": index, "total_tasks": len(tasks),
-            "chunks_size": 1000, "data_files_size_in_mb": 100, "video_files_size_in_mb": 200,
-            "fps": int(round(fps)), "splits": {"train": f"0:{len(episodes)}"},
-            "data_path": DATA_PATH, "video_path": None, "features": features}
-    stats = {k: _stats(np.stack(cols[k]).astype(np.float64)) for k in (STATE, ACTION)}
-    if has_twist:
-        stats[TWIST] = _stats(np.stack(cols[TWIST]).astype(np.float64))
-    for v in views:  # per channel over every pixel of every frame, in [0, 1], shaped (3, 1, 1)
-        px = np.concatenate([e.images[v].reshape(-1, 3) for e in episodes]).astype(np.float64) / 255.0
-        s = _stats(px)
-        stats[IMAGE_PREFIX + v] = {k: (val if k == "count" else [[[c]] for c in val]) for k, val in s.items()}
-    for k in ("timestamp", "frame_index", "episode_index", "index", "task_index"):
-        stats[k] = _stats(np.asarray(cols[k], np.float64)[:, None])
-    (out / "meta/info.json").write_text(json.dumps(info, indent=4))
-    (out / "meta/stats.json").write_text(json.dumps(stats, indent=4))
-    return info
+    def _write(self, table) -> None:
+        import pyarrow.parquet as pq
+
+        path = self.out / DATA_PATH.format(chunk_index=0, file_index=self.file_index)
+        if self._writer is not None and path.stat().st_size > DATA_FILE_MB * 2**20:
+            self._writer.close()
+            self._writer, self.file_index = None, self.file_index + 1
+            path = self.out / DATA_PATH.format(chunk_index=0, file_index=self.file_index)
+        if self._writer is None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._writer = pq.ParquetWriter(path, table.schema)
+        self._writer.write_table(table)  # one row group: an episode is read back on its own
+
+    def close(self, fps: float | None = None) -> dict:
+        """Finish the data file and write meta/; `fps` defaults to the frames over the time of
+        every episode (stamps on a 100 Hz sim clock jitter frame to frame)."""
+        import pandas as pd
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self.__exit__()
+        if not self.ep_rows:
+            raise LeRobotFormatError(f"{self.out}: no episodes to write")
+        if fps is None:
+            if sum(t for _, t in self._spans) <= 0:
+                raise LeRobotFormatError("too few frames to tell the frame rate")
+            fps = sum(n for n, _ in self._spans) / sum(t for _, t in self._spans)
+        out = self.out
+        (out / "meta/episodes/chunk-000").mkdir(parents=True, exist_ok=True)
+        pq.write_table(pa.Table.from_pylist(self.ep_rows), out / EPISODES_PATH)
+        pd.DataFrame({"task_index": list(self.tasks.values())},
+                     index=list(self.tasks)).to_parquet(out / TASKS_PATH)
+        names, (h, w) = self.joint_names, self._shape
+        scalar = lambda dt: {"dtype": dt, "shape": [1], "names": None}  # noqa: E731
+        features = {STATE: {"dtype": "float64", "shape": [len(names)], "names": list(names)},
+                    ACTION: {"dtype": "float64", "shape": [len(names)], "names": list(names)},
+                    **({TWIST: {"dtype": "float64", "shape": [3], "names": ["vx", "vy", "wz"]}}
+                       if self.has_twist else {}),
+                    **{IMAGE_PREFIX + v: {"dtype": "image", "shape": [h, w, 3],
+                                          "names": ["height", "width", "channels"]} for v in self.views},
+                    "timestamp": scalar("float32"), "frame_index": scalar("int64"),
+                    "episode_index": scalar("int64"), "index": scalar("int64"), "task_index": scalar("int64")}
+        n_eps = len(self.ep_rows)
+        info = {"codebase_version": CODEBASE_VERSION, "robot_type": self.robot_type or None,
+                "total_episodes": n_eps, "total_frames": self.index, "total_tasks": len(self.tasks),
+                "chunks_size": 1000, "data_files_size_in_mb": DATA_FILE_MB, "video_files_size_in_mb": 200,
+                "fps": int(round(fps)), "splits": {"train": f"0:{n_eps}"},
+                "data_path": DATA_PATH, "video_path": None, "features": features}
+        col = lambda k: np.concatenate(self._cols[k]).astype(np.float64)  # noqa: E731
+        stats = {k: _stats(col(k)) for k in (STATE, ACTION, *((TWIST,) if self.has_twist else ()))}
+        for v in self.views:  # per channel, in [0, 1], shaped (3, 1, 1)
+            s = _stats(np.concatenate(self._pixels[v]).astype(np.float64) / 255.0)
+            stats[IMAGE_PREFIX + v] = {k: (val if k == "count" else [[[c]] for c in val])
+                                       for k, val in s.items()}
+        for k in ("timestamp", "frame_index", "episode_index", "index", "task_index"):
+            stats[k] = _stats(col(k)[:, None])
+        (out / "meta/info.json").write_text(json.dumps(info, indent=4))
+        (out / "meta/stats.json").write_text(json.dumps(stats, indent=4))
+        return info
 
 
 def _decode_image(cell, where: str) -> np.ndarray:
@@ -212,14 +283,11 @@ def read_dataset(root: Path | str, views: tuple[str, ...]) -> Iterator[tuple[str
         episodes = [pq.read_table(f).to_pylist() for f in sorted((root / "meta/episodes").rglob("*.parquet"))]
     except Exception as e:  # noqa: BLE001 - pyarrow and pandas raise their own kinds
         raise LeRobotFormatError(f"{root}: unreadable metadata ({type(e).__name__}: {e})") from None
-    tables: dict[Path, object] = {}
     for ep in (row for rows in episodes for row in rows):
         name = f"{root.name}/episode_{int(ep['episode_index']):06d}"
         f = root / info["data_path"].format(chunk_index=ep["data/chunk_index"], file_index=ep["data/file_index"])
-        try:
-            if f not in tables:
-                tables[f] = pq.read_table(f)
-            t = tables[f]
+        try:  # this episode's rows only (its row groups, by their statistics): one in memory
+            t = pq.read_table(f, filters=[("episode_index", "=", int(ep["episode_index"]))])
         except Exception as e:  # noqa: BLE001
             yield name, None, f"unreadable: {f.name}: {type(e).__name__}: {' '.join(str(e).split())}"
             continue
@@ -282,18 +350,9 @@ def _video_frames(root, info, key, ep, ts, name) -> np.ndarray:
     return np.stack([got[i] for i in idx])
 
 
-def series_from_episodes(episodes: list, robot_yaml: Path | str) -> tuple[list[FrameSeries], float, list[str]]:
-    """(series, fps, joint names) of read recordings (data/episode.Episode: the samples at the
-    frame times, their joint positions and images) for write_dataset."""
-    from xr1_policy_node.kinematics.description import RobotDescription
+def series_of(e) -> FrameSeries:
+    """The FrameSeries of one read recording (data/episode.Episode: the samples at the frame
+    times, their joint positions and images), for DatasetWriter.add."""
+    return FrameSeries(e.instruction, np.asarray(e.stamps, float), np.asarray(e.reference_q, float),
+                       {v: np.asarray(x) for v, x in e.images.items()}, e.base_twist, str(e.path))
 
-    names = list(RobotDescription.load(robot_yaml).joint_order)
-    # frames over time, whole episodes: stamps on a 100 Hz sim clock jitter frame to frame
-    spans = [(len(e.stamps) - 1, e.stamps[-1] - e.stamps[0]) for e in episodes if len(e.stamps) > 1]
-    if not spans or sum(t for _, t in spans) <= 0:
-        raise LeRobotFormatError("too few frames to tell the frame rate")
-    fps = sum(n for n, _ in spans) / sum(t for _, t in spans)
-    series = [FrameSeries(e.instruction, np.asarray(e.stamps, float), np.asarray(e.reference_q, float),
-                          {v: np.asarray(x) for v, x in e.images.items()}, e.base_twist, str(e.path))
-              for e in episodes]
-    return series, fps, names
