@@ -4,8 +4,9 @@ Runs the sim bridge and the policy node (tiny random checkpoint) as real process
 ways, side by side: the node idle (no inference); running with the inference worker in its
 own process (the default: control thread SCHED_FIFO); the same with the worker subscribing
 to the cameras itself (cameras_in_worker), with the callback thread SCHED_FIFO below the tick
-(executor_priority), and with both; the same with the whole joint plan
-solved before the worker answers (plan_ahead_steps 0: IK on the latency path); the same at
+(executor_priority), and with both; the same with the live viewer
+beside it (its CPU measured); the same with the whole joint plan solved before the worker
+answers (plan_ahead_steps 0: IK on the latency path); the same at
 normal priority
 (control_priority 0); at normal priority with the worker niced instead (worker_nice 10); and
 with the worker as a thread of the node (GIL shared with the control loop). The node's
@@ -87,6 +88,9 @@ CASES = (  # name, instruction sent, node params
     # The same without the plan topics (xr1/plan/*, xr1/executed/*; published by default by a
     # thread of their own): what plan publishing costs the control period.
     ("process_no_plans", True, ("publish_plans=false",)),
+    # The default with the live viewer beside it (`viz --live`, serving, no browser attached):
+    # what it costs the control period, and its own CPU over the window.
+    ("process_viewer", True, ()),
     # The worker subscribes to the cameras itself: no image enters the control process.
     ("cameras_in_worker", True, ("cameras_in_worker=true",)),
     # The callback thread SCHED_FIFO below the control thread: the OS no longer preempts it
@@ -128,6 +132,10 @@ def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work:
     node = Child(f"node_{name}", [*common, *[a for kv in sets for a in ("--set", kv)]], work)
     split = "role=executor" in sets
     helper = Child(f"inference_{name}", [*common, *INFERENCE_NODE], work) if split else None
+    viewer = Child(f"viewer_{name}", [PY, "-m", "xr1_policy_node.viz", "--live", "--port",
+                                      str(_free_port()), "--grpc-port", str(_free_port())],
+                   work) if name == "process_viewer" else None
+    viewer_cpu = np.nan
     try:
         probe.status = None
         if not _wait(lambda: probe.status is not None and probe.status.commands_published > 50,
@@ -141,15 +149,19 @@ def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work:
         s0, t0 = probe.status, probe.status_time
         with probe.lock:
             probe.cmd_times.clear()
+        cpu0 = _cpu_s(viewer.pid) if viewer is not None else np.nan
         time.sleep(WINDOW_S)
+        if viewer is not None:  # a fraction of one core over the window
+            viewer_cpu = (_cpu_s(viewer.pid) - cpu0) / WINDOW_S
         s1, t1 = probe.status, probe.status_time
         with probe.lock:
             times = np.array(probe.cmd_times)
         d = probe.diag
     finally:
         node.stop()
-        if helper is not None:
-            helper.stop()
+        for child in (helper, viewer):
+            if child is not None:
+                child.stop()
     # Commands lost: published between two status messages (the node's own counter) minus
     # those the probe received between their arrivals (+-1 for ordering at the edges).
     published = s1.commands_published - s0.commands_published
@@ -184,7 +196,22 @@ def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work:
         f"{name}.control_thread": d.get("control_thread", "?"),
         f"{name}.mode": s1.mode_name,
         f"{name}.faults": ",".join(s1.faults),
+        **({f"{name}.viewer_cpu_cores": float(viewer_cpu)} if viewer is not None else {}),
     }
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process and its waited-for children (/proc/PID/stat)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return sum(int(v) for v in fields[11:15]) / os.sysconf("SC_CLK_TCK")
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def run() -> dict:
@@ -237,6 +264,9 @@ def run() -> dict:
           f"{hop[0]:.1f} ms, p99 {hop[1]:.1f} ms; end to end p50 split "
           f"{out.get('split_executor.end_to_end_p50_ms', np.nan):.1f} ms (from the observation) "
           f"vs combined {out.get('process_worker.end_to_end_p50_ms', np.nan):.1f} ms")
+    if "process_viewer" in names:
+        print(f"  the live viewer beside the node: "
+              f"{out.get('process_viewer.viewer_cpu_cores', np.nan):.2f} of a core")
     for case in names[1:]:
         print(f"  {case}: p99 period {out[f'{case}.p99_vs_nominal']:.2f}x nominal, "
               f"{out[f'{case}.p99_vs_idle']:.2f}x idle "
