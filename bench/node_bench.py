@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from xr1_policy_node.harness import Child, SpinningNode
+from xr1_policy_node.harness import Child, SpinningNode, free_port
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -133,7 +133,7 @@ def _run_case(name: str, ckpt: str, sets: tuple[str, ...], instruct: bool, work:
     split = "role=executor" in sets
     helper = Child(f"inference_{name}", [*common, *INFERENCE_NODE], work) if split else None
     viewer = Child(f"viewer_{name}", [PY, "-m", "xr1_policy_node.viz", "--live", "--port",
-                                      str(_free_port()), "--grpc-port", str(_free_port())],
+                                      str(free_port()), "--grpc-port", str(free_port())],
                    work) if name == "process_viewer" else None
     viewer_cpu = np.nan
     try:
@@ -204,14 +204,6 @@ def _cpu_s(pid: int) -> float:
     """User + system CPU seconds of a process and its waited-for children (/proc/PID/stat)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return sum(int(v) for v in fields[11:15]) / os.sysconf("SC_CLK_TCK")
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def run() -> dict:

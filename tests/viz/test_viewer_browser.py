@@ -14,7 +14,6 @@ import io
 import json
 import os
 import shutil
-import socket
 import sys
 import tempfile
 import time
@@ -24,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from xr1_policy_node.harness import Child
+from xr1_policy_node.harness import Child, free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable
@@ -34,12 +33,6 @@ WINDOW = (1024, 640)
 CHROME_FLAGS = ("--headless=new", "--no-sandbox", "--use-gl=angle", "--use-angle=swiftshader",
                 "--enable-unsafe-swiftshader", "--no-first-run", "--disable-extensions",
                 "--mute-audio", f"--window-size={WINDOW[0]},{WINDOW[1]}")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Browser:
