@@ -83,19 +83,12 @@ def export_lerobot(paths: list[str], out: str, opt, robot_type: str = "") -> dic
     from xr1_policy_node.kinematics.description import RobotDescription
 
     from .lerobot_format import DatasetWriter, series_of
-    from .reader import DEFAULT_ROBOT, Demos, iter_episodes, no_usable
+    from .reader import DEFAULT_ROBOT, read_demos
 
-    demos = Demos([])
     names = list(RobotDescription.load(DEFAULT_ROBOT).joint_order)
     with DatasetWriter(out, names, robot_type) as writer:
-        for bag, episode, why in iter_episodes(paths, DEFAULT_ROBOT, opt, progress=True):
-            if episode is None:
-                demos.skipped[str(bag)] = why
-                continue
-            writer.add(series_of(episode))
-            demos.kept_counts.append(len(episode))
-        if not demos.kept_counts:
-            raise no_usable(demos.skipped, paths)
+        demos = read_demos(paths, DEFAULT_ROBOT, opt, progress=True, keep=False,
+                           each=lambda e: writer.add(series_of(e)))
         info = writer.close()
     return {**demos.report(), "lerobot": out, "episodes": info["total_episodes"],
             "frames": info["total_frames"], "fps": info["fps"]}

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -259,10 +260,11 @@ def no_usable(skipped: dict[str, str], paths: list[str | Path]) -> DatasetError:
 
 def read_demos(paths: list[str | Path], robot_yaml: str | Path = DEFAULT_ROBOT,
                opt: ReaderOptions | None = None, progress: bool = False,
-               keep: bool = True) -> Demos:
+               keep: bool = True, each: Callable[[Episode], None] | None = None) -> Demos:
     """Every bag under `paths`; bad ones skipped with their reason. DatasetError if none usable.
 
-    keep=False keeps only the counts (for inspecting many bags without holding their images).
+    keep=False keeps only the counts (for inspecting many bags without holding their images);
+    `each` is handed every usable episode as it is read (to write it out, one at a time).
     """
     demos = Demos([])
     used = 0
@@ -271,6 +273,8 @@ def read_demos(paths: list[str | Path], robot_yaml: str | Path = DEFAULT_ROBOT,
             demos.skipped[str(bag)] = reason
             continue
         used += 1
+        if each is not None:
+            each(episode)
         if keep:
             demos.episodes.append(episode)
         else:

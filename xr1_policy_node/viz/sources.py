@@ -124,8 +124,7 @@ class LiveSource:
                                       start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
-        self.subscribed: dict[str, str] = {}  # topic -> type
-        self._subs: dict[str, object] = {}  # topic -> its subscription
+        self.subscribed: dict[str, object] = {}  # topic -> its subscription
         self._lock = threading.Lock()
         self.node.create_timer(discover_s, self.discover)
 
@@ -153,13 +152,11 @@ class LiveSource:
             else:  # best effort (volatile) matches any publisher
                 profile = qos.SENSOR_QOS if rel in CAMERA_TOPICS else _best_effort(
                     qos.QOS_BY_TOPIC.get(rel, qos.STATUS_QOS))
-            self._subs[topic] = self.node.create_subscription(
+            self.subscribed[topic] = self.node.create_subscription(
                 cls, topic, lambda m, n=ns, r=rel: self._on(n, r, m), profile)
-            self.subscribed[topic] = types[0]
         if self.namespace is not None:
-            for topic in [t for t in self._subs if self._names.split(t) is None]:
-                self.node.destroy_subscription(self._subs.pop(topic))
-                del self.subscribed[topic]
+            for topic in [t for t in self.subscribed if self._names.split(t) is None]:
+                self.node.destroy_subscription(self.subscribed.pop(topic))
 
     def _latched(self, topic: str) -> bool:
         """Every publisher offers transient local (a volatile one, as `bag play` is, would not
