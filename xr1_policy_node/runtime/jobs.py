@@ -121,7 +121,8 @@ class JobRunner:
         self.info: dict[str, float] = {}
         if spec.solve_only:
             return
-        # Imported here (at start-up, torch comes with it), not on the first inference.
+        # Imported at start-up, not on the first inference; a scripted policy needs no torch
+        # (the model package imports each name on first use).
         from xr1_policy_node.model import Observation
 
         self._observation_type = Observation
