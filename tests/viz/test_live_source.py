@@ -31,8 +31,9 @@ def test_a_silent_robot_listed_first_does_not_claim_the_live_viewer():
     silent.create_publisher(String, "instruction", 10)  # listed, never sends
     pub = talker.create_publisher(String, "instruction", 10)
     logged: list[tuple[str, str]] = []
+    first: list[str] = []
     live = LiveSource(lambda rel, msg, t: logged.append((rel, msg.data)) or True,
-                      discover_s=0.2)
+                      discover_s=0.2, on_first=first.append)
     try:
         deadline = time.monotonic() + 30
         while "/robot9/instruction" not in live.subscribed:  # both robots listed first
@@ -48,6 +49,8 @@ def test_a_silent_robot_listed_first_does_not_claim_the_live_viewer():
         while time.monotonic() < end:  # the next discovery drops the other robot's topics
             live.executor.spin_once(timeout_sec=0.1)
         assert "/robot9/instruction" not in live.subscribed and "/instruction" in live.subscribed
+        # each heard topic is announced once, however many of its messages arrived
+        assert first == ["instruction"] and live.heard == {"instruction"}, (first, len(logged))
     finally:
         live.close()
         silent.destroy_node()

@@ -113,31 +113,35 @@ def test_a_port_in_use_fails_in_one_line_naming_it(bags):
 
 def test_live_with_nothing_yet_then_a_bag_played_into_the_graph(bags, tmp_path):
     """An empty graph: the viewer runs and logs nothing; a bag played into a namespace while it
-    listens fills it (best effort subscriptions match the player's reliable publishers)."""
+    listens fills it (best effort subscriptions match the player's reliable publishers). The
+    viewer says which topics it hears; once it has heard each one the test needs, Ctrl-C ends
+    it and the recording holds them."""
     out = tmp_path / "live.rrd"
-    # 60 s: on a loaded 2-core machine the player's discovery and first frames take a while.
     # No --namespace: the bag's first message decides. A test that just ended leaves its
     # namespaced topics listed until their participants' leases expire; they must not.
-    live = Child("viz", [PY, "-m", "xr1_policy_node.viz", "--live", "--duration", "60",
+    live = Child("viz", [PY, "-m", "xr1_policy_node.viz", "--live", "--duration", "120",
                          "--save", str(out)], tmp_path)
+    needed = ("camera/ego/image_raw", "xr1/plan/left", "joint_states", "robot_description",
+              "/tf", "/tf_static")
     try:
         deadline = time.monotonic() + 60
         while "viz: live" not in live.log():
             assert live.alive() and time.monotonic() < deadline, live.tail()
             time.sleep(0.2)
         time.sleep(3)  # nothing is published yet: the viewer waits
-        assert live.alive()
-        # Looped until the viewer's time is up: best effort drops what a subscription gets
-        # before it has matched the player's writer (discovery on a loaded 2-core machine is
-        # slow and one-sided for a while), and one pass of the bag is only 2 s.
+        assert live.alive() and "viz: receiving" not in live.log(), live.tail()
+        # Looped: best effort drops what a subscription gets before it has matched the
+        # player's writer (discovery on a loaded 2-core machine is slow and one-sided for a
+        # while), and one pass of the bag is only 2 s.
         play = Child("play", [PY, "-m", "xr1_msgs_py", "bag", "play", str(bags[0]), "--loop",
                               "--wait-for-subscribers", "15"], tmp_path)
         try:
             deadline = time.monotonic() + 90
-            while live.alive():  # --duration ends it
+            while not all(f"viz: receiving {t}\n" in live.log() for t in needed):
                 assert time.monotonic() < deadline, live.tail()
-                assert play.alive(), play.tail()
+                assert live.alive() and play.alive(), live.tail() + play.tail()
                 time.sleep(0.5)
+            time.sleep(2.5)  # a whole pass more: every entity has its messages
         finally:
             play.stop()
     finally:

@@ -117,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             from xr1_policy_node.viz.sources import LiveSource
 
-            live = LiveSource(logger.log, args.namespace)
+            live = LiveSource(logger.log, args.namespace,
+                              on_first=lambda t: print(f"viz: receiving {t}", flush=True))
             print(f"viz: live, namespace {args.namespace or '(first seen)'}", flush=True)
             try:
                 live.spin(args.duration)

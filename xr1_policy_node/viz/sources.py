@@ -108,12 +108,17 @@ class LiveSource:
     only: it publishes nothing and changes nothing in the graph."""
 
     def __init__(self, log: Callable[[str, object, float], bool], namespace: str | None = None,
-                 discover_s: float = 1.0) -> None:
+                 discover_s: float = 1.0,
+                 on_first: Callable[[str], None] | None = None) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
         self._log = log
         self._names = NamespaceFilter(namespace)
+        # on_first(topic): the first accepted message of each (relative) topic, so a user sees
+        # what the viewer is hearing while it runs
+        self._on_first = on_first
+        self.heard: set[str] = set()
         from rclpy.signals import SignalHandlerOptions
 
         self.ctx = rclpy.Context()
@@ -172,6 +177,10 @@ class LiveSource:
         with self._lock:
             if self._names.accept(ns):
                 self._log(rel, msg, now)
+                if rel not in self.heard:
+                    self.heard.add(rel)
+                    if self._on_first is not None:
+                        self._on_first(rel)
 
     def spin(self, duration_s: float | None = None) -> None:
         end = None if duration_s is None else time.monotonic() + duration_s
