@@ -5,7 +5,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup demo test bench lint msgs clean train-small train-small-derived train-full eval eval-small eval-small-derived
+.PHONY: setup demo test bench lint msgs clean train-small train-small-derived train-full eval eval-expert eval-small eval-small-derived
 
 setup:            ## create .venv, install everything, build xr1_msgs (quick when done)
 	@bash scripts/setup.sh
@@ -110,6 +110,11 @@ CKPT ?= checkpoints/xr1-small-full
 eval: setup       ## 2 x 20 held-out seeds of the full task (config/sim.yaml), sim in the loop, the served checkpoint -> build/eval
 	$(PY) -m xr1_policy_node.eval --checkpoint $(CKPT) --sim-config config/sim.yaml --seeds 40:60 --phrasings all --out build/eval/run1
 	$(PY) -m xr1_policy_node.eval --checkpoint $(CKPT) --sim-config config/sim.yaml --seeds 60:80 --phrasings all --out build/eval/run2
+
+# The full task's scripted expert through the node's executor runtime in lock step: the
+# success rate over 40 seeds, which tests/sim/test_expert.py's 8 seeded episodes do not measure.
+eval-expert: setup ## the full task's expert through the node, 40 seeds in lock step -> build/eval_expert/expert.json
+	$(PY) -m xr1_policy_node.eval.expert_lockstep --sim-config config/sim.yaml --seeds 0:40 --out build/eval_expert/expert.json
 
 eval-small: setup ## 20 held-out seeds of the two-slot task (checkpoints/sim_small.yaml) with checkpoints/xr1-small -> build/eval_small
 	$(PY) -m xr1_policy_node.eval --checkpoint checkpoints/xr1-small --sim-config checkpoints/sim_small.yaml --seeds 0:20 --phrasings all --out build/eval_small

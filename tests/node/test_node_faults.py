@@ -189,8 +189,9 @@ def test_checkpoint_load_failure_and_nan_model_hold_with_fault(procs, probe, tin
     assert cmds and all(not np.any(c[2]) for c in cmds)  # holding still
     bad.stop()
 
-    # Dry run: everything computed (chunks arrive), no command published.
-    dry = procs("node_dry", node_args("--checkpoint", tiny_checkpoint, "--dry-run"))
+    # Dry run: everything computed (chunks arrive), no command published. The policy does not
+    # matter to the gate; a scripted one spares a third model load.
+    dry = procs("node_dry", node_args("--set", "scripted_policy=wave", "--dry-run"))
     probe.wait_status(lambda s: s.dry_run and s.mode_name != "", 120, "dry-run node up")
     publish_cli("/instruction", "std_msgs/msg/String", "{data: 'go'}")
     s = probe.wait_status(lambda s: s.dry_run and s.chunks_received >= 2, 120, "dry-run chunks")

@@ -52,18 +52,19 @@ def test_expert_chunks_are_relative_to_the_reference_state(setup):
     assert set(targets.ee) == {"left", "right"}
 
 
-def test_expert_succeeds_on_at_least_90_percent_of_20_seeded_episodes(setup):
+def test_expert_places_the_cube_on_each_of_8_seeded_episodes(setup):
+    """Eight episodes take both cubes with both arms; each must succeed (deterministic: the
+    seed fixes every scene). The success rate over more seeds is `make eval-expert`'s."""
     sim, expert, solver = setup
     results = []
-    for _ in range(20):
+    for _ in range(8):
         sim.reset()
         results.append(run_expert_episode(sim, expert, solver))
-    wins = [r.success for r in results]
     summary = [(r.episode_id, r.target, r.arm, r.success) for r in results]
-    assert sum(wins) >= 18, summary
+    assert all(r.success for r in results), summary
     assert {r.target for r in results} == {"red", "green"}
     assert {r.arm for r in results} == {"left", "right"}
-    assert all(r.milestones.grasped and r.milestones.lifted for r in results if r.success)
+    assert all(r.milestones.grasped and r.milestones.lifted for r in results)
     assert sim.rejections.total == 0
     # the expert's chunks are within the safety limits and every IK step converged
     assert solver.clamps == {} and solver.not_ok == 0
