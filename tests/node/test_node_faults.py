@@ -29,12 +29,18 @@ def _fault(probe, code, timeout=10.0):
     return probe.wait_status(lambda s: code in s.faults, timeout, f"fault {code}")
 
 
-def test_bad_inputs_estop_and_bridge_restart(procs, probe, tiny_checkpoint):
+# The fault gates below serve the scripted "wave" policy: what they test happens in the node
+# before and after inference (input checks, e-stop, staleness, a restarted sim), and a model
+# load would cost each a torch import. tests/node/test_node_sim.py serves the tiny checkpoint.
+SCRIPTED = ("--set", "scripted_policy=wave")
+
+
+def test_bad_inputs_estop_and_bridge_restart(procs, probe):
     from sensor_msgs.msg import Image, JointState
     from std_msgs.msg import String
 
     bridge = procs("bridge", bridge_args())
-    node = procs("node", node_args("--checkpoint", tiny_checkpoint))
+    node = procs("node", node_args(*SCRIPTED))
     probe.wait_status(lambda s: s.commands_published > 0, 120, "node publishing")
     episode = _instruct(probe).episode_id
     n = probe.node
@@ -126,9 +132,9 @@ class _Camera:
         self._t.join(timeout=2)
 
 
-def test_camera_drop_holds_within_staleness_and_recovers(procs, probe, tiny_checkpoint):
+def test_camera_drop_holds_within_staleness_and_recovers(procs, probe):
     procs("bridge", bridge_args())
-    node = procs("node", node_args("--checkpoint", tiny_checkpoint, *WALL, "--ros-args", "-r",
+    node = procs("node", node_args(*SCRIPTED, *WALL, "--ros-args", "-r",
                                    "/camera/ego/image_raw:=/test/ego_camera"))
     cam = _Camera(probe.node, "/test/ego_camera")
     try:
@@ -189,9 +195,8 @@ def test_checkpoint_load_failure_and_nan_model_hold_with_fault(procs, probe, tin
     assert cmds and all(not np.any(c[2]) for c in cmds)  # holding still
     bad.stop()
 
-    # Dry run: everything computed (chunks arrive), no command published. The policy does not
-    # matter to the gate; a scripted one spares a third model load.
-    dry = procs("node_dry", node_args("--set", "scripted_policy=wave", "--dry-run"))
+    # Dry run: everything computed (chunks arrive), no command published.
+    dry = procs("node_dry", node_args(*SCRIPTED, "--dry-run"))
     probe.wait_status(lambda s: s.dry_run and s.mode_name != "", 120, "dry-run node up")
     publish_cli("/instruction", "std_msgs/msg/String", "{data: 'go'}")
     s = probe.wait_status(lambda s: s.dry_run and s.chunks_received >= 2, 120, "dry-run chunks")
