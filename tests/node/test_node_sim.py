@@ -141,10 +141,10 @@ def _sim_time(probe) -> float:
     return _sec(s.header.stamp)
 
 
-def test_slow_inference_keeps_command_rate_and_splices_continuously(procs, probe,
-                                                                      tiny_checkpoint):
+def test_slow_inference_keeps_command_rate_and_splices_continuously(procs, probe):
     # Inference made 0.5 s slower on purpose: chunks arrive late, beyond the prefix budget.
-    bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint, *WALL,
+    # The scripted policy: what is timed is the node's control path, not the model's.
+    bridge, node = _start(procs, probe, "--set", "scripted_policy=wave", *WALL,
                           "--set", "inference_extra_delay_s=0.5")
     _instruct(probe)
     t0 = time.monotonic()
@@ -213,9 +213,9 @@ def test_split_mode_expert_chunks_complete_pick_and_place(procs, probe):
     sim time) executes them over DDS in real time: 3 seeded episodes (~12 s each; at 2x, on a
     slow 2-core machine, the commands' 20 ms lead ran out in delivery and the bridge rejected
     them). What only real time shows is asserted here: chunks delivered and spliced within the
-    joint limits, episodes completed. The expert's success rate is a statistic, measured on 20
-    episodes through the same execution path without the clock (tests/sim/test_expert.py,
-    >= 18 / 20) and by bench/node_expert_eval.py through this loop. No cameras: the expert
+    joint limits, episodes completed. The expert's success rate is a statistic: `make eval-expert`
+    measures it on 40 seeds through the node's executor runtime in lock step, and
+    bench/node_expert_eval.py through this loop. No cameras: the expert
     reads the sim state and the executor role takes no images."""
     import os
 
@@ -238,8 +238,8 @@ def test_split_mode_expert_chunks_complete_pick_and_place(procs, probe):
     s = probe.last_status()
     print(f"expert via executor: {sum(results)}/{n} episodes succeeded, wall s per episode "
           f"{[round(w, 1) for w in walls]}; {status_summary(s)}")
-    # The 20-episode version of this test (>= 18 / 20) passed in every CI run; one of 3 may
-    # miss when a loaded machine delays the chunks, as the old gate allowed 2 of 20.
+    # One of 3 may miss when a loaded machine delays the chunks (the 20-episode gate this
+    # replaced allowed 2 of 20).
     assert sum(results) >= n - 1, results
     checked = _check_splices_on_node_clock(probe.commands_since(t_start))
     assert checked > 100 * n and s.chunks_received > 5 * n
