@@ -34,5 +34,8 @@ build_package() {  # build_package NAME BUILD_DIR IMPORT_CHECK
   echo "[build_msgs] $name installed into $PREFIX"
 }
 
-build_package tf2_msgs "$(dirname "$BUILD")/tf2_msgs" "from tf2_msgs.msg import TFMessage, TF2Error"
+# XR1_MSGS_ONLY=1: xr1_msgs alone (the from-scratch test; tf2_msgs is built the same way).
+if [ -z "${XR1_MSGS_ONLY:-}" ]; then
+  build_package tf2_msgs "$(dirname "$BUILD")/tf2_msgs" "from tf2_msgs.msg import TFMessage, TF2Error"
+fi
 build_package xr1_msgs "$BUILD" "from xr1_msgs.msg import ActionChunk, PolicyStatus"

@@ -10,7 +10,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_xr1_msgs_builds_from_scratch_into_a_fresh_prefix(tmp_path):
     prefix, build = tmp_path / "prefix", tmp_path / "build"
-    env = dict(os.environ, XR1_MSGS_PREFIX=str(prefix), XR1_MSGS_BUILD_DIR=str(build))
+    # xr1_msgs only: tf2_msgs goes through the same build_package steps, and `make setup`
+    # builds both into the venv (from scratch on a fresh clone, as CI runs it)
+    env = dict(os.environ, XR1_MSGS_PREFIX=str(prefix), XR1_MSGS_BUILD_DIR=str(build),
+               XR1_MSGS_ONLY="1")
     proc = subprocess.run(["bash", "scripts/build_msgs.sh"], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -19,6 +22,7 @@ def test_xr1_msgs_builds_from_scratch_into_a_fresh_prefix(tmp_path):
     assert (site / "_policy_status.py").is_file()
     assert (prefix / "share/xr1_msgs/msg/ActionChunk.msg").is_file()
     assert list((prefix / "lib").glob("libxr1_msgs__rosidl_typesupport_fastrtps_c.so"))
+    assert not (prefix / "share/tf2_msgs").exists()
 
 
 def test_installed_xr1_msgs_imports_without_environment_variables(tmp_path):
