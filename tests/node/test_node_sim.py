@@ -52,6 +52,9 @@ def _limits(names):
                                           "executor_priority=10")], ids=["default", "opt_in"])
 def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, probe,
                                                                       tiny_checkpoint, opt_in):
+    # default: the tiny model; opt_in: the scripted policy (a model load less), as what it
+    # adds is the path of the images and the callback thread's priority, not the model.
+    policy = ("--set", "scripted_policy=wave") if opt_in else ("--checkpoint", tiny_checkpoint)
     from std_msgs.msg import String
     from xr1_msgs.msg import ActionChunk
 
@@ -63,7 +66,7 @@ def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, prob
     # 2-core machine the node's view of /clock lags the sim's by up to about 0.11 s (measured),
     # and the sim, as JTC does, rejects a trajectory that ended before it arrived. Without the
     # rest point it rejected a third of the commands, tripped its watchdog and fell behind.
-    bridge, node = _start(procs, probe, "--checkpoint", tiny_checkpoint, *opt_in)
+    bridge, node = _start(procs, probe, *policy, *opt_in)
     chunks = Listener(ActionChunk, topics.ACTION_CHUNK, qos.CHUNK_QOS)
     sim_stats = Listener(String, "/sim/stats", 10)
     try:
