@@ -93,9 +93,11 @@ class Probe(OwnContextNode):
 
     def __init__(self) -> None:
         from geometry_msgs.msg import Twist
+        from nav_msgs.msg import Path as PathMsg
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Bool, String
         from trajectory_msgs.msg import JointTrajectory
+        from visualization_msgs.msg import MarkerArray
         from xr1_msgs.msg import PolicyStatus
 
         from xr1_msgs_py import qos, topics
@@ -107,6 +109,7 @@ class Probe(OwnContextNode):
         self.states: deque = deque(maxlen=20000)  # (wall time, names, positions, stamp)
         self.status: deque = deque(maxlen=2000)
         self.success = None
+        self.plan_messages = 0  # on every plan topic (node_args turns them off)
         n = self.node
         n.create_subscription(JointTrajectory, topics.JOINT_TRAJECTORY, self._on_traj,
                               qos.COMMAND_QOS)
@@ -114,6 +117,9 @@ class Probe(OwnContextNode):
         n.create_subscription(JointState, topics.JOINT_STATES, self._on_js, qos.SENSOR_QOS)
         n.create_subscription(PolicyStatus, topics.STATUS, self._on_status, qos.STATUS_QOS)
         n.create_subscription(Bool, "/sim/success", self._on_success, qos.LATCHED_QOS)
+        for topic in (*topics.PLAN_PATHS.values(), *topics.EXECUTED_PATHS.values()):
+            n.create_subscription(PathMsg, topic, self._on_plan, qos.PLAN_QOS)
+        n.create_subscription(MarkerArray, topics.PLAN_MARKERS, self._on_plan, qos.PLAN_QOS)
         self.estop_pub = n.create_publisher(Bool, topics.ESTOP, qos.ESTOP_QOS)
         self.instruction_pub = n.create_publisher(String, topics.INSTRUCTION, qos.INSTRUCTION_QOS)
         self.start()
@@ -137,6 +143,10 @@ class Probe(OwnContextNode):
     def _on_status(self, m) -> None:
         with self.lock:
             self.status.append((time.monotonic(), m))
+
+    def _on_plan(self, _m) -> None:
+        with self.lock:
+            self.plan_messages += 1
 
     def _on_success(self, m) -> None:
         self.success = bool(m.data)

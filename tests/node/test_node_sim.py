@@ -83,6 +83,9 @@ def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, prob
         chunks.close()
         sim_stats.close()
     assert node.alive() and bridge.alive(), node.log()[-3000:]
+    # node_args sets publish_plans:=false: five chunks run and no plan topic carries anything
+    # (tests/viz/test_plan_topics.py has them on)
+    assert probe.plan_messages == 0
     assert sim_stats.msgs, "no /sim/stats"
     stats = json.loads(sim_stats.msgs[-1].data)
     print(f"sim: accepted {stats['accepted']}, rejected {stats['rejected_by_reason']}, "

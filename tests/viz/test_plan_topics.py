@@ -2,7 +2,8 @@
 policy) in a robot namespace, a probe subscribing like RViz would. Every chunk the node runs
 arrives as each arm's planned EE path (one pose per action, in the prefixed base frame,
 stamped with the chunk's stamp) and as markers whose committed part is the chunk's prefix;
-the executed path trails the measured EE; publish_plans:=false publishes none of it."""
+the executed path trails the measured EE. (publish_plans:=false, which every test in tests/node
+runs with, publishes none of it: tests/node/test_node_sim.py checks.)"""
 
 from __future__ import annotations
 
@@ -148,16 +149,3 @@ def test_every_chunk_run_arrives_as_paths_and_markers_in_the_namespace(tmp_path)
             for path in plans.values() for q in path.poses
             if abs(stamp_to_sec(q.header.stamp) - last_t) < 0.2]
     assert near and min(near) < 0.05, near[:5]
-
-
-def test_publish_plans_false_publishes_no_plan(tmp_path):
-    probe, kids = _run(tmp_path, "publish_plans=false")
-    try:
-        _instruct(probe, kids)
-        wait_until(lambda: len(probe.msgs("chunk")) >= 3, 90, "three chunks", period=0.1)
-        time.sleep(1.0)
-        assert probe.msgs("markers") == [] and probe.msgs("plan/left") == []
-        assert probe.msgs("executed/left") == []
-    finally:
-        kids.stop_all()
-        probe.close()
