@@ -221,7 +221,7 @@ def test_split_mode_expert_chunks_complete_pick_and_place(procs, probe):
     them). What only real time shows is asserted here: chunks delivered and spliced within the
     joint limits, episodes completed. The expert's success rate is a statistic: `make eval-expert`
     measures it on 40 seeds through the node's executor runtime in lock step, and
-    bench/node_expert_eval.py through this loop. No cameras: the expert
+    bench/expert_split.py through this loop. No cameras: the expert
     reads the sim state and the executor role takes no images."""
     import os
 
