@@ -221,7 +221,9 @@ def test_checkpoint_load_failure_and_nan_model_hold_with_fault(procs, probe, tin
 def test_reset_faults_service_clears_a_model_fault(procs, probe):
     """One NaN chunk latches model_nan and holds; ~/reset_faults (std_srvs/Trigger) clears it
     and inference is retried; a second call finds nothing to clear."""
-    procs("bridge", bridge_args())
+    # No instruction from the bridge: with it the node's first calls would serve the bridge's
+    # episode, and its NaN would be cleared by this test's instruction (a new episode).
+    procs("bridge", bridge_args("--ros-args", "-p", "publish_instruction:=false"))
     node = procs("node", node_args("--set", "scripted_policy=nan_once:3"))
     probe.wait_status(lambda s: s.commands_published > 0, 120, "node publishing")
     publish_cli("/instruction", "std_msgs/msg/String", "{data: 'wave'}")
