@@ -4,28 +4,30 @@
 import subprocess
 import sys
 
+import pytest
 
-def _run(code: str) -> str:
+import xr1_policy_node.model as model
+
+
+def test_a_scripted_worker_loads_without_torch():
+    code = ("import sys\n"
+            "from xr1_policy_node.kinematics.names import ROBOT_YAML\n"
+            "from xr1_policy_node.model import Observation, XR1Config\n"
+            "from xr1_policy_node.runtime.jobs import JobRunner, PolicySpec\n"
+            "r = JobRunner(PolicySpec(ROBOT_YAML, scripted='wave'))\n"
+            "print(r.source, 'torch' in sys.modules, 'transformers' in sys.modules)\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=300)
     assert proc.returncode == 0, proc.stderr
-    return proc.stdout.strip()
+    assert proc.stdout.split() == ["scripted:wave", "False", "False"]
 
 
-def test_a_scripted_worker_loads_without_torch_and_every_name_resolves():
-    out = _run(
-        "import sys\n"
-        "from xr1_policy_node.runtime.jobs import JobRunner, PolicySpec\n"
-        "from xr1_policy_node.kinematics.names import ROBOT_YAML\n"
-        "r = JobRunner(PolicySpec(ROBOT_YAML, scripted='wave'))\n"
-        "print(r.source, 'torch' in sys.modules, 'transformers' in sys.modules)\n"
-        "import xr1_policy_node.model as m\n"
-        "print(all(getattr(m, n) is not None for n in m.__all__), 'torch' in sys.modules)\n"
-        "print(sorted(m.__all__) == sorted(m._MODULE_OF) and set(m.__all__) <= set(dir(m)))\n")
-    assert out.splitlines() == ["scripted:wave False False", "True True", "True"]
+def test_every_exported_name_resolves_and_an_unknown_one_is_an_attribute_error():
+    assert sorted(model.__all__) == sorted(model._MODULE_OF)
+    for name in model.__all__:
+        assert getattr(model, name) is not None and name in dir(model)
+    from xr1_policy_node.model.policy import Policy
 
-
-def test_an_unknown_name_is_an_attribute_error():
-    out = _run("import xr1_policy_node.model as m\n"
-               "try:\n    m.NoSuchThing\nexcept AttributeError as e:\n    print(e)\n")
-    assert "has no attribute 'NoSuchThing'" in out
+    assert model.Policy is Policy
+    with pytest.raises(AttributeError, match="has no attribute 'NoSuchThing'"):
+        model.NoSuchThing  # noqa: B018 - the attribute access is the test
