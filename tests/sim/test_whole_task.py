@@ -160,6 +160,19 @@ def test_the_expert_through_the_executor_runtime_hands_over_and_places(cfg):
     assert b.peak_accel <= 1.0 + 1e-6  # robot.yaml base acc
     assert b.track_rms_at_lag < 0.02 and b.lag_s <= 0.1
     assert b.drive_s < 10.0
+    # The summary: median and worst over the episodes that measured a figure; a base that
+    # never drove (the pick-and-place task's, BasePath's NaN) shows "-", with no NaN warning.
+    import dataclasses
+    import warnings
+
+    from xr1_policy_node.sim_loop.eval.expert_lockstep import BasePath, summary
+
+    parked = dataclasses.replace(o, base=BasePath())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        both, alone = summary([o, parked], (0.5, 0.5, 1.0)), summary([parked], (0.5, 0.5, 1.0))
+    assert f"| lag s | {b.lag_s:.3f} | {b.lag_s:.3f} |" in both
+    assert "| lag s | - | - |" in alone and "| 1 | 1 / 1 |" in alone
 
 
 def test_bridge_reports_keep_out_stops_on_its_topic():

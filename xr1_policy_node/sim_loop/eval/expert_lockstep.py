@@ -228,8 +228,9 @@ def summary(outcomes: list[ExpertOutcome], robot_limits: tuple[float, float, flo
     lines += ["", "| base path | median | worst |", "|---|---|---|"]
     for label, key in figs:
         vals = np.array([getattr(o.base, key) for o in outcomes], dtype=float)
-        worst = np.nanmax(vals)
-        lines.append(f"| {label} | {np.nanmedian(vals):.3f} | {worst:.3f} |")
+        vals = vals[np.isfinite(vals)]  # NaN: not measured (a task whose base never drives)
+        lines.append(f"| {label} | {np.median(vals):.3f} | {vals.max():.3f} |" if len(vals)
+                     else f"| {label} | - | - |")
     lines.append(f"| robot.yaml base_vel | {robot_limits} | |")
     lines.append(f"| keep-out stops | {sum(o.keep_out_stops for o in outcomes)} | |")
     return "\n".join(lines)
