@@ -13,7 +13,7 @@ import importlib
 from typing import TYPE_CHECKING
 
 _MODULE_OF = {
-    "CheckpointError": "checkpoint", "init_checkpoint": "checkpoint",
+    "CheckpointError": "checkpoint_config", "init_checkpoint": "checkpoint",
     "load_checkpoint": "checkpoint", "save_checkpoint": "checkpoint",
     "DEFAULT_ACTION_LAYOUT": "config", "ConfigError": "config", "LayoutEntry": "config",
     "XR1Config": "config",
@@ -43,7 +43,8 @@ __all__ = [  # the names of _MODULE_OF (a test checks)
 ]
 
 if TYPE_CHECKING:
-    from .checkpoint import CheckpointError, init_checkpoint, load_checkpoint, save_checkpoint
+    from .checkpoint import init_checkpoint, load_checkpoint, save_checkpoint
+    from .checkpoint_config import CheckpointError
     from .config import DEFAULT_ACTION_LAYOUT, ConfigError, LayoutEntry, XR1Config
     from .modeling import XR1Model
     from .norm import NormStats

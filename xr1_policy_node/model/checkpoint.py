@@ -21,25 +21,23 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 from transformers import PreTrainedTokenizerFast
 
-from .config import ConfigError, XR1Config
+from .checkpoint_config import (
+    CONFIG_FILE,
+    DEFAULT_SHARD_BYTES,
+    FORMAT,
+    FORMAT_VERSION,
+    INDEX_FILE,
+    NORM_FILE,
+    SOURCE_KEY,
+    TOKENIZER_FILE,
+    WEIGHTS_FILE,
+    CheckpointError,
+    load_config,
+)
+from .config import XR1Config
 from .modeling import TORCH_DTYPES, XR1Model
 from .norm import NormStats
 from .prompt import load_tokenizer
-
-FORMAT = "xr1-policy"
-FORMAT_VERSION = 2  # 2: the release's DiT
-RETIRED_VERSIONS = {1: "xr1's earlier DiT, no longer served: retrain (make train-small) or convert"}
-CONFIG_FILE = "config.json"
-WEIGHTS_FILE = "model.safetensors"
-INDEX_FILE = "model.safetensors.index.json"
-NORM_FILE = "norm_stats.safetensors"
-TOKENIZER_FILE = "tokenizer.json"
-SOURCE_KEY = "source"  # config.json: what a converted checkpoint came from (model/convert.py)
-DEFAULT_SHARD_BYTES = 2 * 1024**3
-
-
-class CheckpointError(ValueError):
-    """A checkpoint file is missing, unreadable or does not match its config."""
 
 
 def _state_dict(model: XR1Model) -> dict[str, torch.Tensor]:
@@ -86,31 +84,6 @@ def save_checkpoint(out: Path | str, model: XR1Model, norm: NormStats,
               str(out / NORM_FILE))
     tokenizer.save_pretrained(str(out))
     return out
-
-
-def load_config(ckpt: Path | str) -> XR1Config:
-    path = Path(ckpt) / CONFIG_FILE
-    if not path.is_file():
-        raise CheckpointError(f"{path}: missing")
-    try:
-        doc = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise CheckpointError(f"{path}: not valid JSON ({e})") from e
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: not an {FORMAT} config (missing format: {FORMAT!r})")
-    version = doc.get("format_version")
-    if version in RETIRED_VERSIONS:
-        raise CheckpointError(f"{path}: format_version {version} ({RETIRED_VERSIONS[version]})")
-    if version != FORMAT_VERSION:
-        raise CheckpointError(f"{path}: format_version {version!r}, expected {FORMAT_VERSION}")
-    dit = doc["config"].get("dit") if isinstance(doc.get("config"), dict) else None
-    if isinstance(dit, dict) and dit.get("cond_dim") == 0:
-        del dit["cond_dim"]  # format 2 written while the earlier DiT existed: 0 meant the release's
-    try:
-        cfg = XR1Config.from_dict(doc.get("config"), source=f"{path}: config")
-    except ConfigError as e:
-        raise CheckpointError(str(e)) from e
-    return cfg
 
 
 def checkpoint_info(ckpt: Path | str) -> dict:

@@ -132,6 +132,9 @@ class JobRunner:
             self._policy = make_scripted_policy(spec.scripted, self.desc)
             self.source = f"scripted:{spec.scripted}"
         else:
+            from xr1_policy_node.model.checkpoint_config import load_config
+
+            load_config(spec.checkpoint)  # a wrong path or config fails now, before torch loads
             import torch
 
             from xr1_policy_node.model import Policy
