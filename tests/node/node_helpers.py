@@ -23,6 +23,11 @@ PY = sys.executable
 Proc = Child
 
 
+# The scripted "wave" policy (runtime/scripted_policy.py): for tests whose subject is the node,
+# not the model; its worker starts without torch.
+SCRIPTED = ("--set", "scripted_policy=wave")
+
+
 def bridge_args(*extra: str) -> list[str]:
     # No anti-aliasing: a third of the bridge's CPU; these tests serve no trained policy.
     return with_ros_params([PY, "-m", "sim_bridge", "--config", "config/sim.yaml", *extra],

@@ -10,7 +10,14 @@ import time
 
 import numpy as np
 import pytest
-from node_helpers import bridge_args, node_args, publish_cli, status_summary, wait_until
+from node_helpers import (
+    SCRIPTED,
+    bridge_args,
+    node_args,
+    publish_cli,
+    status_summary,
+    wait_until,
+)
 
 from xr1_msgs_py import qos
 
@@ -29,10 +36,10 @@ def _fault(probe, code, timeout=10.0):
     return probe.wait_status(lambda s: code in s.faults, timeout, f"fault {code}")
 
 
-# The fault gates below serve the scripted "wave" policy: what they test happens in the node
-# before and after inference (input checks, e-stop, staleness, a restarted sim), and a model
-# load would cost each a torch import. tests/node/test_node_sim.py serves the tiny checkpoint.
-SCRIPTED = ("--set", "scripted_policy=wave")
+# The fault gates below serve the scripted policy (SCRIPTED): what they test happens in the
+# node before and after inference (input checks, e-stop, staleness, a restarted sim), and a
+# model load would cost each a torch import. tests/node/test_node_sim.py serves the tiny
+# checkpoint.
 
 
 def test_bad_inputs_estop_and_bridge_restart(procs, probe):

@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 from node_helpers import (
+    SCRIPTED,
     Listener,
     bridge_args,
     happens_within,
@@ -54,7 +55,7 @@ def test_instruction_drives_commands_at_control_rate_and_sim_follows(procs, prob
                                                                       tiny_checkpoint, opt_in):
     # default: the tiny model; opt_in: the scripted policy (a model load less), as what it
     # adds is the path of the images and the callback thread's priority, not the model.
-    policy = ("--set", "scripted_policy=wave") if opt_in else ("--checkpoint", tiny_checkpoint)
+    policy = SCRIPTED if opt_in else ("--checkpoint", tiny_checkpoint)
     from std_msgs.msg import String
     from xr1_msgs.msg import ActionChunk
 
@@ -150,7 +151,7 @@ def _sim_time(probe) -> float:
 def test_slow_inference_keeps_command_rate_and_splices_continuously(procs, probe):
     # Inference made 0.5 s slower on purpose: chunks arrive late, beyond the prefix budget.
     # The scripted policy: what is timed is the node's control path, not the model's.
-    bridge, node = _start(procs, probe, "--set", "scripted_policy=wave", *WALL,
+    bridge, node = _start(procs, probe, *SCRIPTED, *WALL,
                           "--set", "inference_extra_delay_s=0.5")
     _instruct(probe)
     t0 = time.monotonic()
@@ -363,8 +364,7 @@ def test_base_command_as_twist_stamped(procs, probe):
     listener = Listener(TwistStamped, "/cmd_vel", qos.COMMAND_QOS)
     try:
         procs("bridge", bridge_args("--ros-args", "-p", "cmd_vel_stamped:=true"))
-        node = procs("node", node_args("--set", "scripted_policy=wave", "--set",
-                                       "cmd_vel_stamped=true"))
+        node = procs("node", node_args(*SCRIPTED, "--set", "cmd_vel_stamped=true"))
         wait_until(lambda: len(listener.msgs) > 50, 120, "stamped base commands")
         got = list(listener.msgs)
     finally:

@@ -56,7 +56,7 @@ class Probe(SpinningNode):
             return [m for _, m in self.got.get(key, [])]
 
 
-def _run(tmp_path: Path, *node_sets: str):
+def _run(tmp_path: Path):
     probe = Probe()
     kids = Children(tmp_path)
     ros = ["--ros-args", "-r", f"__ns:=/{NS}"]
@@ -65,8 +65,7 @@ def _run(tmp_path: Path, *node_sets: str):
          f"frame_prefix:={NS}/"], camera_msaa_samples=0, publish_instruction=False))
     kids.start("node", [PY, "-m", "xr1_policy_node", "--config", "config/node.yaml",
                         "--set", "scripted_policy=wave", "--set",
-                        f"plan_frame_id={NS}/base_link",
-                        *[a for kv in node_sets for a in ("--set", kv)], *ros])
+                        f"plan_frame_id={NS}/base_link", *ros])
     return probe, kids
 
 

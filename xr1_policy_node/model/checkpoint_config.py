@@ -2,7 +2,7 @@
 
 The worker reads it before it imports torch, so that a wrong checkpoint path or a bad config
 is reported in a second rather than after the ten that torch takes to import here.
-model/checkpoint.py (weights, norm stats, tokenizer) re-exports every name.
+model/checkpoint.py (weights, norm stats, tokenizer) and model/convert.py build on it.
 """
 
 from __future__ import annotations

@@ -39,7 +39,7 @@ import numpy as np
 import torch
 from safetensors.torch import save_file
 
-from .checkpoint import (
+from .checkpoint_config import (
     CONFIG_FILE,
     FORMAT,
     FORMAT_VERSION,
