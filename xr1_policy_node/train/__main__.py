@@ -16,6 +16,13 @@ data cache and the init checkpoint and writes every checkpoint; the others wait 
 
 from __future__ import annotations
 
+import os
+
+# Idle OpenMP threads sleep instead of spinning, so --threads 2+ does not starve the other
+# processes sharing the cores (or its own threads). libgomp reads this when torch loads it,
+# hence before any import below; a value set by the user wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 import argparse
 import dataclasses
 import json
@@ -152,7 +159,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--early-weight", type=float, default=1.0, help="their draw weight (others 1)")
     p.add_argument("--max-minutes", type=float, default=0.0, help="wall-time budget (0 = none)")
     p.add_argument("--threads", type=int, default=1,
-                   help="torch threads (1: OpenMP spin-waits make 2+ threads 10x slower on a shared machine)")
+                   help="torch threads (2 trains xr1-small about 1.8x faster on an idle 2-core CPU; 1 keeps "
+                        "a core free for whatever runs beside it)")
     p.add_argument("--include-failed", action="store_true",
                    help="also train on episodes whose /sim/milestones says not placed")
     p.add_argument("--norm-from-init", action="store_true",
