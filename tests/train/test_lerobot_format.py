@@ -3,16 +3,18 @@ trained on; the labels derived from observation.state equal those derived from t
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import FRAMES
+from PIL import Image
 from test_derived_labels import MAP, SIM_MAP, _strip_chunks
 
 from xr1_policy_node.data.__main__ import main as data_main
-from xr1_policy_node.data.lerobot_format import read_info
+from xr1_policy_node.data.lerobot_format import _stats, _uint8_stats, read_info
 from xr1_policy_node.data.mapped_reader import read_mapped_episode
 from xr1_policy_node.data.reader import DEFAULT_ROBOT, DatasetError, ReaderOptions, read_demos
 from xr1_policy_node.kinematics.codec import ActionCodec
@@ -54,10 +56,26 @@ def test_the_export_is_the_documented_v3_layout(exported):
     assert (ep["length"], ep["dataset_from_index"], ep["dataset_to_index"]) == (FRAMES, 0, FRAMES)
     stats = json.loads((ds / "meta/stats.json").read_text())
     assert np.array(stats["observation.images.ego"]["mean"]).shape == (3, 1, 1)
+    # the image stats, kept as value counts while writing, are those of the sampled pixels
+    pixels = np.concatenate([np.asarray(Image.open(io.BytesIO(cell["bytes"])))[::8, ::8].reshape(-1, 3)
+                             for cell in table["observation.images.ego"].to_pylist()])
+    for key, want in _stats(pixels / 255.0).items():
+        np.testing.assert_allclose(np.ravel(stats["observation.images.ego"][key]), want, rtol=1e-9)
     assert len(stats["observation.state"]["q99"]) == len(DESC.joint_order)
     # the action is the next frame's joint positions, the last frame's its own
     state = np.array(table["observation.state"].to_pylist())
     np.testing.assert_array_equal(np.array(table["action"].to_pylist())[:-1], state[1:])
+
+
+@pytest.mark.parametrize("n", [1, 2, 9, 4096])
+def test_image_stats_from_value_counts_equal_those_over_the_pixels(n):
+    rng = np.random.default_rng(n)
+    pixels = rng.integers(0, 256, (n, 3), dtype=np.uint8)
+    pixels[:, 1] = 77  # one channel a single value
+    counts = np.stack([np.bincount(pixels[:, c], minlength=256) for c in range(3)])
+    got = _uint8_stats(counts)
+    for key, want in _stats(pixels / 255.0).items():
+        np.testing.assert_allclose(got[key], want, rtol=1e-12, atol=1e-12, err_msg=key)  # numpy rounds; counts do not
 
 
 def test_episodes_stream_into_row_groups_and_files_roll_over(exported, tmp_path, monkeypatch):

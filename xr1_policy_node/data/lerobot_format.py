@@ -46,6 +46,7 @@ TASKS_PATH = "meta/tasks.parquet"
 STATE, ACTION, TWIST = "observation.state", "action", "observation.base_twist"
 IMAGE_PREFIX = "observation.images."
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
+QUANTILE_KEYS = tuple(f"q{round(q * 100):02d}" for q in QUANTILES)
 
 
 class LeRobotFormatError(ValueError):
@@ -79,9 +80,33 @@ def _png(img: np.ndarray) -> bytes:
 def _stats(x: np.ndarray) -> dict[str, list]:
     """LeRobot's per-feature stats over axis 0 (images: per channel, over pixels, in [0, 1])."""
     out = {"mean": x.mean(0), "std": x.std(0), "min": x.min(0), "max": x.max(0)}
-    for q in QUANTILES:
-        out[f"q{round(q * 100):02d}"] = np.quantile(x, q, axis=0)
+    for q, key in zip(QUANTILES, QUANTILE_KEYS, strict=True):
+        out[key] = np.quantile(x, q, axis=0)
     return {**{k: np.asarray(v, dtype=float).tolist() for k, v in out.items()}, "count": [int(x.shape[0])]}
+
+
+def _uint8_stats(counts: np.ndarray) -> dict[str, list]:
+    """`_stats` of uint8 pixels scaled to [0, 1], per channel, from their value counts
+    (channels, 256): the same figures as over the pixels themselves, in memory that does not
+    grow with the dataset."""
+    v = np.arange(256) / 255.0
+    out: dict[str, list] = {k: [] for k in ("mean", "std", "min", "max", *QUANTILE_KEYS)}
+    for h in counts:
+        n = int(h.sum())
+        mean = float((h * v).sum() / n)
+        out["mean"].append(mean)
+        out["std"].append(float(np.sqrt((h * (v - mean) ** 2).sum() / n)))
+        seen = np.flatnonzero(h)
+        out["min"].append(float(v[seen[0]]))
+        out["max"].append(float(v[seen[-1]]))
+        cum = np.cumsum(h)
+        for q, key in zip(QUANTILES, QUANTILE_KEYS, strict=True):  # numpy's linear method
+            pos = q * (n - 1)
+            lo = int(np.floor(pos))
+            # the lo-th and next pixel values in sorted order
+            a, b = v[np.searchsorted(cum, [lo, min(lo + 1, n - 1)], side="right")]
+            out[key].append(float(a + (b - a) * (pos - lo)))
+    return {**out, "count": [int(counts[0].sum())]}
 
 
 DATA_FILE_MB = 100  # a data file is closed past this size and the next one begun (as LeRobot)
@@ -91,8 +116,8 @@ IMAGE_STATS_STRIDE = 8  # image stats over every 8th pixel of each axis of every
 class DatasetWriter:
     """Writes a LeRobot v3.0 dataset one episode at a time: each episode is a row group of the
     current data file (a new file past DATA_FILE_MB), so memory holds one episode's images, the
-    joint columns and a strided sample of the pixels for the image stats (LeRobot also takes
-    them from a sample), never the whole dataset. `close()` writes meta/ and returns info.json.
+    joint columns and, for the image stats, the value counts of a strided sample of the pixels
+    (LeRobot also takes them from a sample), never the whole dataset. `close()` writes meta/ and returns info.json.
 
         with DatasetWriter(out, joint_names) as w:
             for series in episodes:
@@ -112,7 +137,7 @@ class DatasetWriter:
         self.file_index = 0
         self._writer = None
         self._cols: dict[str, list] = {}  # the small columns, all episodes (stats)
-        self._pixels: dict[str, list[np.ndarray]] = {}  # view -> strided samples, uint8
+        self._pixels: dict[str, np.ndarray] = {}  # view -> (3, 256) counts of sampled pixels
         self._spans: list[tuple[int, float]] = []  # (frames - 1, seconds) an episode: the fps
         self._shape: tuple[int, int] = (0, 0)
 
@@ -133,7 +158,7 @@ class DatasetWriter:
             self._shape = tuple(int(v) for v in e.images[self.views[0]].shape[1:3])
             self._cols = {k: [] for k in (STATE, ACTION, TWIST, "timestamp", "frame_index",
                                           "episode_index", "index", "task_index")}
-            self._pixels = {v: [] for v in self.views}
+            self._pixels = {v: np.zeros((3, 256), np.int64) for v in self.views}
         if sorted(e.images) != self.views or (e.base_twist is not None) != self.has_twist:
             raise LeRobotFormatError(f"{e.name}: views {sorted(e.images)}, base twist "
                                      f"{e.base_twist is not None}; the first episode had "
@@ -164,7 +189,9 @@ class DatasetWriter:
                      for k in ("frame_index", "episode_index", "index", "task_index")}}
         for v in self.views:
             st = IMAGE_STATS_STRIDE
-            self._pixels[v].append(np.ascontiguousarray(e.images[v][:, ::st, ::st]).reshape(-1, 3))
+            sample = e.images[v][:, ::st, ::st].reshape(-1, 3)
+            for c in range(3):
+                self._pixels[v][c] += np.bincount(sample[:, c], minlength=256)
         table = pa.table(arrays)
         self._write(table)
         self.ep_rows.append({"episode_index": ei, "tasks": [e.task], "length": n,
@@ -224,7 +251,7 @@ class DatasetWriter:
         col = lambda k: np.concatenate(self._cols[k]).astype(np.float64)  # noqa: E731
         stats = {k: _stats(col(k)) for k in (STATE, ACTION, *((TWIST,) if self.has_twist else ()))}
         for v in self.views:  # per channel, in [0, 1], shaped (3, 1, 1)
-            s = _stats(np.concatenate(self._pixels[v]).astype(np.float64) / 255.0)
+            s = _uint8_stats(self._pixels[v])
             stats[IMAGE_PREFIX + v] = {k: (val if k == "count" else [[[c]] for c in val])
                                        for k, val in s.items()}
         for k in ("timestamp", "frame_index", "episode_index", "index", "task_index"):
