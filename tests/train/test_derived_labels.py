@@ -10,7 +10,7 @@ import pytest
 from conftest import FRAMES
 from test_train_dataset import _rewrite
 
-from xr1_policy_node.data.labels import chunk_from_motion, interpolate
+from xr1_policy_node.data.labels import LabelRules, chunk_from_motion, interpolate
 from xr1_policy_node.data.mapped_reader import read_mapped_episode
 from xr1_policy_node.data.reader import (
     DEFAULT_ROBOT,
@@ -67,6 +67,26 @@ def test_a_chunk_from_motion_decodes_back_to_the_recorded_future():
                                atol=1e-6)
 
 
+def test_label_rules_turn_a_stalled_grip_into_its_close_and_odometry_jitter_into_standstill():
+    t = np.arange(0, 2.0, 0.01)
+    q = np.tile(DESC.home, (len(t), 1))
+    grip = DESC.index(DESC.arms["right"].gripper)
+    q[:, grip] = np.clip(0.08 - 0.1 * t, 0.044, None)  # closes onto a 44 mm cube and stalls there
+    twist = np.stack([0.3 * (t > 0.6), 0.004 * np.sin(40 * t), 0.03 * np.cos(40 * t)], 1)  # jitter, then a drive
+    future = interpolate(t, q, 0.05 + np.arange(1, 31) / 30)[:, grip]
+    plain = CODEC.decode(*chunk_from_motion(CODEC, t, q, 0.05, 30, 1 / 30, t, twist))
+    np.testing.assert_allclose(plain.gripper["right"], future, atol=1e-6)  # off: as recorded
+    rules = LabelRules(grasp_below=0.06, grasp_command=0.02, twist_deadband=(0.02, 0.02, 0.1))
+    actions, ref = chunk_from_motion(CODEC, t, q, 0.05, 30, 1 / 30, t, twist, rules)
+    dec = CODEC.decode(actions, ref)
+    np.testing.assert_allclose(dec.gripper["right"], np.where(future < 0.06, 0.02, future), atol=1e-6)
+    assert (future < 0.06).any() and (future >= 0.06).any()  # both sides of the threshold seen
+    mid = 0.05 + (np.arange(30) + 0.5) / 30
+    np.testing.assert_allclose(dec.base_twist[:, 1:], 0.0, atol=1e-9)  # the jitter: standing still
+    np.testing.assert_allclose(dec.base_twist[mid < 0.58, 0], 0.0, atol=1e-9)
+    np.testing.assert_allclose(dec.base_twist[mid > 0.62, 0], 0.3, atol=1e-6)  # the drive kept
+
+
 def test_topic_maps_are_checked_naming_the_key(tmp_path):
     assert TopicMap.load(SIM_MAP).base_twist == "/odom"
     bad = {"cameras": {"ego": "/a"}}
@@ -78,6 +98,14 @@ def test_topic_maps_are_checked_naming_the_key(tmp_path):
         TopicMap.from_dict({"cameras": MAP.cameras, "task": {"prompt": "x"}})
     with pytest.raises(TopicMapError, match="action_rate_hz: a positive number"):
         TopicMap.from_dict({"cameras": MAP.cameras, "action_rate_hz": 0})
+    with pytest.raises(TopicMapError, match="grasp_below and grasp_command go together"):
+        TopicMap.from_dict({"cameras": MAP.cameras, "labels": {"grasp_below": 0.06}})
+    with pytest.raises(TopicMapError, match=r"twist_deadband: \[vx, vy, wz\]"):
+        TopicMap.from_dict({"cameras": MAP.cameras, "labels": {"twist_deadband": [0.1]}})
+    with pytest.raises(TopicMapError, match="labels: a mapping of"):
+        TopicMap.from_dict({"cameras": MAP.cameras, "labels": {"grasp": 1}})
+    ok = TopicMap.from_dict({"cameras": MAP.cameras, "labels": {"grasp_below": 0.06, "grasp_command": 0.02}})
+    assert ok.labels == LabelRules(0.06, 0.02) and MAP.labels == LabelRules()  # the sim map: off
 
 
 def _strip_chunks(src, dst):

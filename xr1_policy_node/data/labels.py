@@ -12,13 +12,34 @@ that was recorded.
 Resampling is explicit: the joint states (any rate, e.g. 100 Hz) are interpolated linearly at
 the action times; past the end of the recording the last state is held (the robot is taken to
 stay where it stopped).
+
+Two things a recording of the motion cannot say by itself (LabelRules, off by default; a topic
+map's `labels:` turns them on): a gripper closed on an object stops at the object's width
+although it was commanded shut, and a base told to stand still jitters in its odometry as the
+arms swing.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from xr1_policy_node.kinematics.codec import ActionCodec, ChunkTargets
+
+
+@dataclass(frozen=True)
+class LabelRules:
+    """grasp_below (m, 0 = off): a recorded gripper opening under it is labelled grasp_command,
+    the close the operator gave (a gripper stalled on an object reads the object's width).
+    twist_deadband (vx m/s, vy m/s, wz rad/s): recorded base speeds under it are labelled 0."""
+
+    grasp_below: float = 0.0
+    grasp_command: float = 0.0
+    twist_deadband: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+NO_RULES = LabelRules()
 
 
 def interpolate(stamps: np.ndarray, values: np.ndarray, at: np.ndarray) -> np.ndarray:
@@ -42,7 +63,8 @@ def interpolate(stamps: np.ndarray, values: np.ndarray, at: np.ndarray) -> np.nd
 
 def chunk_from_motion(codec: ActionCodec, q_stamps: np.ndarray, q: np.ndarray, t: float,
                       horizon: int, dt: float, twist_stamps: np.ndarray | None = None,
-                      twist: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                      twist: np.ndarray | None = None, rules: LabelRules = NO_RULES
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """((H, D) actions relative to the state at t, (n,) that state) from a recorded joint
     trajectory q (M, n) in the robot's joint order, and the base twist (M2, 3: vx, vy, wz in
     the base frame) where the robot has one."""
@@ -55,13 +77,17 @@ def chunk_from_motion(codec: ActionCodec, q_stamps: np.ndarray, q: np.ndarray, t
     for arm, spec in desc.arms.items():
         targets.ee[arm] = np.stack([p[arm] for p in poses])
         if spec.gripper:
-            targets.gripper[arm] = future[:, desc.index(spec.gripper)]
+            opening = future[:, desc.index(spec.gripper)]
+            if rules.grasp_below > 0:
+                opening = np.where(opening < rules.grasp_below, rules.grasp_command, opening)
+            targets.gripper[arm] = opening
     for e in codec.layout.entries:
         if e.kind in ("joint_delta", "joint_abs"):
             targets.joints[e.joint] = future[:, desc.index(e.joint)]
     if twist is not None and twist_stamps is not None and len(twist_stamps):
         mid = np.maximum(times[:-1] + dt / 2, twist_stamps[0])  # the velocity over step i
-        targets.base_twist = interpolate(twist_stamps, twist, mid)
+        v = interpolate(twist_stamps, twist, mid)
+        targets.base_twist = np.where(np.abs(v) < np.asarray(rules.twist_deadband), 0.0, v)
     else:
         targets.base_twist = np.zeros((horizon, 3))
     return codec.encode(targets, ref).astype(np.float32), ref

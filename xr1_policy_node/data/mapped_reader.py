@@ -19,7 +19,7 @@ from xr1_policy_node.kinematics.codec import ActionCodec
 from xr1_policy_node.kinematics.description import RobotDescription
 
 from .episode import BadRecording, Episode, check_gaps
-from .labels import chunk_from_motion, interpolate
+from .labels import NO_RULES, LabelRules, chunk_from_motion, interpolate
 from .topic_map import TopicMap
 
 
@@ -109,13 +109,13 @@ def read_mapped_episode(path: Path | str, desc: RobotDescription, codec: ActionC
         times = ego[(ego >= q_stamps[0]) & (ego <= q_stamps[-1])]
     return episode_from_motion(path, instruction, times, frames, q_stamps, q, tw_stamps, tw, codec,
                                horizon, tmap.action_dt, tmap.camera_tolerance_s,
-                               {v: tmap.cameras[v] for v in frames})
+                               {v: tmap.cameras[v] for v in frames}, tmap.labels)
 
 
 def episode_from_motion(path: Path, instruction: str, times: np.ndarray, frames: dict, q_stamps: np.ndarray,
                         q: np.ndarray, tw_stamps: np.ndarray | None, tw: np.ndarray | None,
                         codec: ActionCodec, horizon: int, action_dt: float, tolerance_s: float,
-                        names: dict[str, str]) -> Episode:
+                        names: dict[str, str], rules: LabelRules = NO_RULES) -> Episode:
     """Samples at `times`: the frame of each view nearest in time (within tolerance_s; frames:
     view -> (stamps, images or Image messages)), the state and a chunk derived from the joint
     trajectory (q_stamps, q) and the base twist. `names`: what to call a view in errors."""
@@ -141,7 +141,8 @@ def episode_from_motion(path: Path, instruction: str, times: np.ndarray, frames:
                 views[view].append(np.array(image_to_numpy(item, "rgb8")))
             except MessageError as e:
                 raise BadRecording(f"bad image: {names[view]}: {e}") from None
-        a, ref = chunk_from_motion(codec, q_stamps, q, float(t), horizon, action_dt, tw_stamps, tw)
+        a, ref = chunk_from_motion(codec, q_stamps, q, float(t), horizon, action_dt, tw_stamps, tw,
+                                   rules)
         states.append(codec.state_vector(ref))
         actions.append(a)
         stamps.append(float(t))

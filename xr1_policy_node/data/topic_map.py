@@ -17,6 +17,10 @@
     sample_rate_hz: 0            # samples per second of recording (0: one per ego frame)
     max_gap_s: 0.5               # a longer gap in any mapped stream skips the recording
     camera_tolerance_s: 0.05     # max |frame stamp - sample time| for each view
+    labels:                      # optional (data/labels.LabelRules; each off unless given)
+      grasp_below: 0.06          #   a gripper opening under this (m) is labelled the close
+      grasp_command: 0.02        #   command given (a closed gripper reads the object's width)
+      twist_deadband: [0.02, 0.02, 0.1]  # base speeds under this (vx, vy, wz) labelled 0
 
 One bag directory is one episode. Stamps are the messages' header stamps where they have one
 (the recorded receive time otherwise). `config/topic_maps/xr1_sim.yaml` is the sim bridge's.
@@ -32,6 +36,8 @@ from typing import Any
 import yaml
 
 from xr1_msgs_py import topics
+
+from .labels import NO_RULES, LabelRules
 
 VIEWS = tuple(c.key for c in topics.CAMERA_TABLE)
 TASK_SOURCES = ("topic", "text", "file")
@@ -53,6 +59,7 @@ class TopicMap:
     sample_rate_hz: float = 0.0
     max_gap_s: float = 0.5
     camera_tolerance_s: float = 0.05
+    labels: LabelRules = NO_RULES
     source: str = "topic map"  # the file it came from, for errors
 
     @classmethod
@@ -104,6 +111,8 @@ class TopicMap:
                         (v == 0 and key != "sample_rate_hz"):
                     raise TopicMapError(f"{source}: {key}: a positive number, got {v!r}")
                 values[key] = float(v)
+        if "labels" in raw:
+            values["labels"] = _label_rules(raw["labels"], source)
         if not values.get("joint_states", cls.joint_states):
             raise TopicMapError(f"{source}: joint_states: the JointState topic is required")
         return cls(**values)
@@ -120,3 +129,21 @@ class TopicMap:
         if "topic" in self.task:
             out.append(self.task["topic"])
         return out
+
+
+def _label_rules(raw: Any, source: str) -> LabelRules:
+    known = {f.name for f in dataclasses.fields(LabelRules)}
+    if not isinstance(raw, dict) or set(raw) - known:
+        raise TopicMapError(f"{source}: labels: a mapping of {sorted(known)}, got {raw!r}")
+    number = lambda v: not isinstance(v, bool) and isinstance(v, (int, float)) and v >= 0  # noqa: E731
+    for key in ("grasp_below", "grasp_command"):
+        if key in raw and not number(raw[key]):
+            raise TopicMapError(f"{source}: labels: {key}: a number >= 0 (m), got {raw[key]!r}")
+    if ("grasp_below" in raw) != ("grasp_command" in raw):
+        raise TopicMapError(f"{source}: labels: grasp_below and grasp_command go together")
+    band = raw.get("twist_deadband", [0.0, 0.0, 0.0])
+    if not isinstance(band, list) or len(band) != 3 or not all(number(b) for b in band):
+        raise TopicMapError(f"{source}: labels: twist_deadband: [vx, vy, wz], each >= 0, got {band!r}")
+    return LabelRules(grasp_below=float(raw.get("grasp_below", 0.0)),
+                      grasp_command=float(raw.get("grasp_command", 0.0)),
+                      twist_deadband=tuple(float(b) for b in band))
