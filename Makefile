@@ -29,11 +29,13 @@ bench: setup      ## benchmark figures and ratios; also writes bench/results.jso
 train-small: setup  ## record 240 Markov-expert demos of the two-slot task (2 processes), train xr1-small in four stages -> build/xr1-small
 	$(call SMALL_RECIPE,build/demos_ts,,build/train_small,,build/xr1-small)
 
-# The same recipe on bags of the bridge's topics only (no /xr1/action_chunk, as a teleoperator
-# records): every label is derived from the recorded motion through the sim's topic map.
+# The same recipe on bags recorded as a teleoperator would: the bridge's topics only (no
+# /xr1/action_chunk) and no exploration noise; every label is derived from the recorded motion
+# through config/topic_maps/xr1_sim_teleop.yaml. Its first run (noise 0.01, no label rules)
+# failed: checkpoints/README.md, "Derived labels beside chunk labels".
 # Compare with `make eval-small-derived` (issue 35's derived- vs chunk-label table).
 train-small-derived: setup  ## the train-small recipe, labels derived from the recorded motion -> build/xr1-small-derived
-	$(call SMALL_RECIPE,build/demos_ts_bridge,--no-chunk-topic,build/train_small_derived,--topic-map config/topic_maps/xr1_sim.yaml,build/xr1-small-derived)
+	$(call SMALL_RECIPE,build/demos_ts_teleop,--no-chunk-topic --noise 0,build/train_small_teleop,--topic-map config/topic_maps/xr1_sim_teleop.yaml,build/xr1-small-derived)
 
 # $(1) demos, $(2) record flags, $(3) run directory, $(4) train flags, $(5) the exported policy
 define SMALL_RECIPE

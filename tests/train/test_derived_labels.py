@@ -106,6 +106,8 @@ def test_topic_maps_are_checked_naming_the_key(tmp_path):
         TopicMap.from_dict({"cameras": MAP.cameras, "labels": {"grasp": 1}})
     ok = TopicMap.from_dict({"cameras": MAP.cameras, "labels": {"grasp_below": 0.06, "grasp_command": 0.02}})
     assert ok.labels == LabelRules(0.06, 0.02) and MAP.labels == LabelRules()  # the sim map: off
+    shipped = {p.name: TopicMap.load(p) for p in (ROOT / "config/topic_maps").glob("*.yaml")}
+    assert shipped["xr1_sim_teleop.yaml"].labels.grasp_below > 0 and len(shipped) >= 2
 
 
 def _strip_chunks(src, dst):
