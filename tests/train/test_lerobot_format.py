@@ -117,6 +117,17 @@ def test_read_back_it_gives_the_bags_samples_and_labels(exported, tmp_path):
     np.testing.assert_array_equal(e.states, ref.states)
     np.testing.assert_allclose(e.actions, ref.actions, rtol=1e-5, atol=1e-9)
     np.testing.assert_allclose(e.stamps - e.stamps[0], ref.stamps - ref.stamps[0], atol=1e-6)
+    # with --topic-map, its label rules apply to the dataset too: every opening under 1 m (all
+    # of them) labelled the 0.03 m close
+    rules = tmp_path / "rules.yaml"
+    rules.write_text(SIM_MAP.read_text() + "labels: {grasp_below: 1.0, grasp_command: 0.03}\n")
+    [g] = read_demos([ds], DEFAULT_ROBOT, ReaderOptions(require_success=False, topic_map=str(rules))).episodes
+    np.testing.assert_array_equal(g.states, e.states)
+    for i in (0, len(g) - 1):
+        plain, ruled = CODEC.decode(e.actions[i], e.reference_q[i]), CODEC.decode(g.actions[i], g.reference_q[i])
+        for arm in DESC.arms:
+            assert np.abs(plain.gripper[arm] - 0.03).min() > 0.01  # as recorded: open
+            np.testing.assert_allclose(ruled.gripper[arm], 0.03, atol=1e-6)
 
 
 def test_training_from_the_export_loses_alike_to_training_from_the_bag(exported, tmp_path):

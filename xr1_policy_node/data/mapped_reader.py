@@ -208,10 +208,11 @@ def _task(tmap: TopicMap, path: Path, decode, first: float) -> str:
 
 
 def read_lerobot_episodes(root: Path | str, desc: RobotDescription, codec: ActionCodec, horizon: int = 30,
-                          action_dt: float = 1 / 30):
+                          action_dt: float = 1 / 30, rules: LabelRules = NO_RULES):
     """(name, Episode or None, skip reason) for every episode of a LeRobotDataset v3.0 directory
     (data/lerobot_format.py): labels derived from `observation.state` (the joint positions,
-    matched to the robot by the feature's joint names) as from a bag's joint states."""
+    matched to the robot by the feature's joint names) as from a bag's joint states, with
+    `rules` (a topic map's labels:)."""
     from .lerobot_format import LeRobotFormatError, read_dataset, read_info
 
     root = Path(root)
@@ -243,7 +244,7 @@ def read_lerobot_episodes(root: Path | str, desc: RobotDescription, codec: Actio
                 e = episode_from_motion(Path(root) / name.split("/", 1)[1], series.task, ts, frames, ts, q,
                                         ts if series.base_twist is not None else None, series.base_twist,
                                         codec, horizon, action_dt, 0.5 / fps,
-                                        {v: f"observation.images.{v}" for v in views})
+                                        {v: f"observation.images.{v}" for v in views}, rules)
             except BadRecording as e:
                 yield name, None, str(e)
                 continue

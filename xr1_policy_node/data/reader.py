@@ -228,6 +228,7 @@ def iter_episodes(paths: list[str | Path], robot_yaml: str | Path = DEFAULT_ROBO
     if not bags:
         raise DatasetError(f"no recordings (directories with an .mcap or .db3 file) under {paths}")
     read = lambda bag: read_episode(bag, desc, codec, opt)  # noqa: E731
+    tmap = None
     if opt is not None and opt.topic_map:
         from .mapped_reader import read_mapped_episode
         from .topic_map import TopicMap, TopicMapError
@@ -242,7 +243,10 @@ def iter_episodes(paths: list[str | Path], robot_yaml: str | Path = DEFAULT_ROBO
             from .mapped_reader import read_lerobot_episodes
 
             try:
-                for name, episode, why in read_lerobot_episodes(bag, desc, codec, opt.horizon if opt else 30):
+                # a topic map's action rate and label rules apply here too (its topics do not)
+                rate = {} if tmap is None else {"action_dt": tmap.action_dt, "rules": tmap.labels}
+                for name, episode, why in read_lerobot_episodes(bag, desc, codec, opt.horizon if opt else 30,
+                                                                **rate):
                     yield bag.parent / name, episode, why
             except BadRecording as e:
                 yield bag, None, str(e)

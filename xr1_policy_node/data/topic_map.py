@@ -18,7 +18,7 @@
     max_gap_s: 0.5               # a longer gap in any mapped stream skips the recording
     camera_tolerance_s: 0.05     # max |frame stamp - sample time| for each view
     labels:                      # optional (data/labels.LabelRules; each off unless given;
-                                 # bags only: a LeRobot dataset's labels are derived without)
+                                 # also for a LeRobot dataset trained with --topic-map)
       grasp_below: 0.06          #   a gripper opening under this (m) is labelled the close
       grasp_command: 0.02        #   command given (a closed gripper reads the object's width)
       twist_deadband: [0.02, 0.02, 0.1]  # base speeds under this (vx, vy, wz) labelled 0
