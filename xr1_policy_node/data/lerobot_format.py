@@ -117,7 +117,8 @@ class DatasetWriter:
     """Writes a LeRobot v3.0 dataset one episode at a time: each episode is a row group of the
     current data file (a new file past DATA_FILE_MB), so memory holds one episode's images, the
     joint columns and, for the image stats, the value counts of a strided sample of the pixels
-    (LeRobot also takes them from a sample), never the whole dataset. `close()` writes meta/ and returns info.json.
+    (LeRobot also takes them from a sample), never the whole dataset. `close()` writes meta/
+    and returns info.json.
 
         with DatasetWriter(out, joint_names) as w:
             for series in episodes:

@@ -244,9 +244,9 @@ def iter_episodes(paths: list[str | Path], robot_yaml: str | Path = DEFAULT_ROBO
 
             try:
                 # a topic map's action rate and label rules apply here too (its topics do not)
-                rate = {} if tmap is None else {"action_dt": tmap.action_dt, "rules": tmap.labels}
+                from_map = {} if tmap is None else {"action_dt": tmap.action_dt, "rules": tmap.labels}
                 for name, episode, why in read_lerobot_episodes(bag, desc, codec, opt.horizon if opt else 30,
-                                                                **rate):
+                                                                **from_map):
                     yield bag.parent / name, episode, why
             except BadRecording as e:
                 yield bag, None, str(e)
