@@ -216,6 +216,23 @@ def test_all_targets_records_each_scene_once_per_cube(tmp_path):
     assert again == []  # resumable: bags that exist are kept
 
 
+def test_a_stopped_recording_leaves_no_half_bag_to_keep(tmp_path):
+    """Bags are written beside the output and moved in once closed; what a stopped run left
+    there is recorded again, not kept."""
+    from conftest import SIM_SMALL
+
+    from sim_bridge.config import load_config
+    from xr1_policy_node.sim_loop.record import DemoOptions, record_demos
+
+    out = tmp_path / "demos"
+    stale = tmp_path / "demos.partial" / "demo_000008"
+    stale.mkdir(parents=True)
+    (stale / "demo_000008_0.mcap").write_bytes(b"half a bag")
+    [r] = record_demos(load_config(SIM_SMALL), [8], out, DemoOptions(max_frames=3), progress=False)
+    assert r.path == out / "demo_000008" and sorted(p.name for p in out.iterdir()) == ["demo_000008"]
+    assert not stale.exists() and len(_read(r.path)) >= 1  # the stale half gone, the new bag whole
+
+
 def test_a_cache_is_built_episode_by_episode_and_read_lazily(tiny_demo, tmp_path):
     from xr1_policy_node.data.dataset import arrays_from_bags, load_cache
 

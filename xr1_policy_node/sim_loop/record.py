@@ -17,8 +17,10 @@ the data also shows the expert correcting from states slightly off its plan (DAR
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -370,7 +372,9 @@ def _task_fields(cfg: SimConfig) -> dict[str, float]:
 def record_demos(cfg: SimConfig, seeds: list[int], out_dir: Path | str,
                  options: DemoOptions | None = None, progress: bool = True,
                  all_targets: bool = False) -> list[DemoResult]:
-    """One bag per seed, `out_dir/demo_<seed>`; existing bags are kept (resumable).
+    """One bag per seed, `out_dir/demo_<seed>`; existing bags are kept (resumable). Each is
+    written under `<out_dir>.partial/` and moved into out_dir once closed, so a run stopped
+    mid-episode leaves no half-written bag for the next run to keep or a trainer to read.
 
     all_targets: one bag per seed and cube, `demo_<seed>_<colour>`: the same scene with each
     cube named (the sim's canonical phrasing), so only the instruction tells them apart.
@@ -381,6 +385,7 @@ def record_demos(cfg: SimConfig, seeds: list[int], out_dir: Path | str,
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    partial = out_dir.with_name(out_dir.name + ".partial")  # shared by parallel workers: kept
     rec = DemoRecorder(cfg, options)
     results = []
     jobs = [(s, t) for s in seeds for t in (COLORS if all_targets else (None,))]
@@ -391,7 +396,13 @@ def record_demos(cfg: SimConfig, seeds: list[int], out_dir: Path | str,
             path = out_dir / bag_name(seed, target)
             if path.exists():
                 continue
-            r = rec.record(seed, path, target)
+            writing = partial / path.name
+            if writing.exists():  # left by a stopped run
+                shutil.rmtree(writing)
+            partial.mkdir(exist_ok=True)
+            r = rec.record(seed, writing, target)
+            writing.rename(path)
+            r = dataclasses.replace(r, path=path)
             results.append(r)
             ok += r.success
             bar.set_postfix(success=f"{ok}/{len(results)}", wall=f"{r.wall_time:.1f}s")
