@@ -228,7 +228,7 @@ def iter_episodes(paths: list[str | Path], robot_yaml: str | Path = DEFAULT_ROBO
     if not bags:
         raise DatasetError(f"no recordings (directories with an .mcap or .db3 file) under {paths}")
     read = lambda bag: read_episode(bag, desc, codec, opt)  # noqa: E731
-    tmap = None
+    from_map: dict = {}  # a topic map's action rate and label rules, for a LeRobot dataset too
     if opt is not None and opt.topic_map:
         from .mapped_reader import read_mapped_episode
         from .topic_map import TopicMap, TopicMapError
@@ -238,13 +238,12 @@ def iter_episodes(paths: list[str | Path], robot_yaml: str | Path = DEFAULT_ROBO
         except TopicMapError as e:
             raise DatasetError(str(e)) from e
         read = lambda bag: read_mapped_episode(bag, desc, codec, tmap, opt.horizon)  # noqa: E731
+        from_map = {"action_dt": tmap.action_dt, "rules": tmap.labels}  # (its topics do not apply)
     for bag in tqdm(bags, desc="reading demos", unit="bag", disable=not progress):
         if is_lerobot_dataset(bag):  # many episodes in one directory
             from .mapped_reader import read_lerobot_episodes
 
             try:
-                # a topic map's action rate and label rules apply here too (its topics do not)
-                from_map = {} if tmap is None else {"action_dt": tmap.action_dt, "rules": tmap.labels}
                 for name, episode, why in read_lerobot_episodes(bag, desc, codec, opt.horizon if opt else 30,
                                                                 **from_map):
                     yield bag.parent / name, episode, why
