@@ -31,8 +31,9 @@ train-small: setup  ## record 240 Markov-expert demos of the two-slot task (2 pr
 
 # The same recipe on bags recorded as a teleoperator would: the bridge's topics only (no
 # /xr1/action_chunk) and no exploration noise; every label is derived from the recorded motion
-# through config/topic_maps/xr1_sim_teleop.yaml. Its first run (noise 0.01, no label rules)
-# failed: checkpoints/README.md, "Derived labels beside chunk labels".
+# through config/topic_maps/xr1_sim_teleop.yaml. Its runs so far fail the goal (first: noise
+# 0.01, no label rules, 0 / 5; then this recipe, 2 / 40): checkpoints/README.md, "Derived labels
+# beside chunk labels".
 # Compare with `make eval-small-derived` (issue 35's derived- vs chunk-label table).
 train-small-derived: setup  ## the train-small recipe, labels derived from the recorded motion -> build/xr1-small-derived
 	$(call SMALL_RECIPE,build/demos_ts_teleop,--no-chunk-topic --noise 0,build/train_small_teleop,--topic-map config/topic_maps/xr1_sim_teleop.yaml,build/xr1-small-derived)
